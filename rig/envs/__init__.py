@@ -1,0 +1,36 @@
+"""Registered environments and the short names the CLI and the harness accept."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+MAX_PATH_LENGTH = 50
+
+ENV_IDS = {
+    "nowall": "rig/NoWallNav-v0",
+    "multiwall": "rig/MultiWallNav-v0",
+    "multicolor": "rig/MultiColorNav-v0",
+}
+
+_NAV = "rig.envs.navigation:PointNavEnv"
+_KWARGS = {
+    "rig/NoWallNav-v0": {"walls": "none"},
+    "rig/MultiWallNav-v0": {"walls": "multi"},
+    "rig/MultiColorNav-v0": {"walls": "multi", "random_color": True},
+}
+for _id, _kwargs in _KWARGS.items():
+    if _id not in gym.registry:
+        gym.register(_id, entry_point=_NAV, kwargs=_kwargs, max_episode_steps=MAX_PATH_LENGTH)
+
+
+def resolve_env_id(name: str) -> str:
+    """A short name or any registered gymnasium id; raises ValueError naming the choices."""
+    if name in ENV_IDS:
+        return ENV_IDS[name]
+    if name in gym.registry:
+        return name
+    raise ValueError(f"unknown env {name!r}; choose one of {', '.join(ENV_IDS)} or a registered gymnasium id")
+
+
+def make_env(name: str, max_path_length: int = MAX_PATH_LENGTH, **kwargs) -> gym.Env:
+    return gym.make(resolve_env_id(name), max_episode_steps=max_path_length, **kwargs)
