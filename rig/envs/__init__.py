@@ -10,6 +10,9 @@ ENV_IDS = {
     "nowall": "rig/NoWallNav-v0",
     "multiwall": "rig/MultiWallNav-v0",
     "multicolor": "rig/MultiColorNav-v0",
+    "reach": "rig/Reach-v0",
+    "push": "rig/Push-v0",
+    "multipush": "rig/MultiPush-v0",
 }
 
 _NAV = "rig.envs.navigation:PointNavEnv"
@@ -21,6 +24,17 @@ _KWARGS = {
 for _id, _kwargs in _KWARGS.items():
     if _id not in gym.registry:
         gym.register(_id, entry_point=_NAV, kwargs=_kwargs, max_episode_steps=MAX_PATH_LENGTH)
+
+# MuJoCo table-top tasks; importing rig.envs.robot (at the first make) picks MUJOCO_GL.
+_ROBOT = "rig.envs.robot:RobotEnv"
+_ROBOT_KWARGS = {
+    "rig/Reach-v0": {"task": "reach"},
+    "rig/Push-v0": {"task": "push"},
+    "rig/MultiPush-v0": {"task": "multipush"},
+}
+for _id, _kwargs in _ROBOT_KWARGS.items():
+    if _id not in gym.registry:
+        gym.register(_id, entry_point=_ROBOT, kwargs=_kwargs, max_episode_steps=MAX_PATH_LENGTH)
 
 
 def resolve_env_id(name: str) -> str:

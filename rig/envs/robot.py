@@ -1,0 +1,274 @@
+"""Sawyer-lineage table-top tasks (reach, push, multipush) on MuJoCo's official bindings.
+
+The scene is written here: a table, an end effector (a red block with a short finger) welded to a
+mocap body, and for push one puck, for multipush two. An action is a mocap position delta,
+action * 0.02 m, clipped to the hand box; each env step runs FRAME_SKIP physics substeps so the
+welded hand settles on the mocap (it lags it by about a millimetre).
+
+One action space for every task, Box(-1, 1, (3,)), so a curriculum reach -> push -> multipush keeps
+its policy: push and multipush fix the hand height at HAND_Z (their hand box is flat in z), so the
+z component of the action is ignored there.
+
+The pucks slide on x/y joints a few millimetres above the table: the table is drawn but not
+simulated as a contact, the joints' friction loss and damping stand in for table friction. That
+keeps the pucks flat, the physics cheap and a goal state exact to set.
+
+Observations are 48x48x3 uint8 images from a free camera (lookat, distance, elevation, azimuth are
+parameters); `workspace_scale` scales the hand box and the goal ranges in x and y around their
+centres (reach's z range and the pucks' starts stay). Rendering is kept cheap for software OpenGL:
+no shadows, reflections, skybox or multisampling, and a 48x48 offscreen buffer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from rig.envs import mujoco_gl
+
+mujoco_gl.select()  # must precede the first `import mujoco`
+
+import mujoco  # noqa: E402
+
+IMAGE_SIZE = 48
+ACTION_SCALE = 0.02  # metres per unit action per step
+FRAME_SKIP = 10  # physics substeps (of TIMESTEP) per env step
+TIMESTEP = 0.002
+HAND_Z = 0.06  # push and multipush hand height
+PUCK_RADIUS = 0.04
+PUCK_HALF_HEIGHT = 0.02
+PUCK_MASS = 0.1
+SUCCESS_DISTANCE = 0.06  # on goal_distance = hand distance + puck distances
+GOAL_SEPARATION = 0.08  # multipush: every pair of goal positions at least this far apart
+CAMERA = {"lookat": (0.0, 0.85, 0.2), "distance": 0.3, "elevation": -45.0, "azimuth": 270.0}
+PUCK_COLORS = ("0.1 0.3 0.9 1", "0.1 0.75 0.2 1")
+
+
+@dataclass(frozen=True)
+class Task:
+    hand_low: tuple[float, float, float]
+    hand_high: tuple[float, float, float]
+    hand_goal_low: tuple[float, float]  # x, y; z is sampled in the hand box
+    hand_goal_high: tuple[float, float]
+    puck_starts: tuple[tuple[float, float], ...] = ()
+    puck_goal_lows: tuple[tuple[float, float], ...] = ()
+    puck_goal_highs: tuple[tuple[float, float], ...] = ()
+    separation: float = 0.0
+
+
+# SPEC section 4. Multipush's y range [0.5, 0.7] is read as the pucks'; its hand goal keeps to the
+# hand box's y so that the hand goal can be reached.
+TASKS = {
+    "reach": Task((-0.2, 0.55, 0.05), (0.2, 0.75, 0.3), (-0.2, 0.55), (0.2, 0.75)),
+    "push": Task(
+        (-0.1, 0.55, HAND_Z), (0.1, 0.65, HAND_Z), (-0.1, 0.55), (0.1, 0.65),
+        puck_starts=((0.0, 0.6),), puck_goal_lows=((-0.2, 0.5),), puck_goal_highs=((0.2, 0.7),),
+    ),
+    "multipush": Task(
+        (-0.1, 0.55, HAND_Z), (0.1, 0.65, HAND_Z), (-0.05, 0.55), (0.05, 0.65),
+        puck_starts=((0.05, 0.6), (-0.05, 0.6)),
+        puck_goal_lows=((0.0, 0.5), (-0.2, 0.5)), puck_goal_highs=((0.2, 0.7), (0.0, 0.7)),
+        separation=GOAL_SEPARATION,
+    ),
+}
+
+
+def scene_xml(n_pucks: int) -> str:
+    """The MJCF scene. Every body sits at the origin so that joint positions are world positions."""
+    pucks = "".join(
+        f"""
+    <body name="puck{i}" pos="0 0 {PUCK_HALF_HEIGHT + 0.002}">
+      <joint name="puck{i}_x" type="slide" axis="1 0 0" damping="2" frictionloss="0.3"/>
+      <joint name="puck{i}_y" type="slide" axis="0 1 0" damping="2" frictionloss="0.3"/>
+      <geom type="cylinder" size="{PUCK_RADIUS} {PUCK_HALF_HEIGHT}" mass="{PUCK_MASS}" rgba="{PUCK_COLORS[i]}"
+            contype="1" conaffinity="1"/>
+    </body>"""
+        for i in range(n_pucks)
+    )
+    # No gravity: nothing has a vertical degree of freedom but the hand, which the weld holds.
+    return f"""
+<mujoco model="rig_robot">
+  <option timestep="{TIMESTEP}" gravity="0 0 0"/>
+  <visual>
+    <global offwidth="{IMAGE_SIZE}" offheight="{IMAGE_SIZE}" fovy="45"/>
+    <quality shadowsize="0" offsamples="0"/>
+    <headlight ambient="0.45 0.45 0.45" diffuse="0.6 0.6 0.6" specular="0 0 0"/>
+  </visual>
+  <default>
+    <geom contype="0" conaffinity="0" friction="0.5 0.005 0.0001"/>
+  </default>
+  <worldbody>
+    <geom name="table" type="box" pos="0 0.6 -0.02" size="0.7 0.7 0.02" rgba="0.82 0.78 0.7 1"/>
+    <body name="mocap" mocap="true"/>
+    <body name="hand">
+      <joint name="hand_x" type="slide" axis="1 0 0" damping="5"/>
+      <joint name="hand_y" type="slide" axis="0 1 0" damping="5"/>
+      <joint name="hand_z" type="slide" axis="0 0 1" damping="5"/>
+      <geom name="hand" type="box" pos="0 0 0.02" size="0.022 0.022 0.015" mass="1" rgba="0.85 0.1 0.1 1"/>
+      <geom name="finger" type="capsule" fromto="0 0 0.005 0 0 -0.035" size="0.01" mass="0.1"
+            rgba="0.25 0.25 0.25 1" contype="1" conaffinity="1"/>
+    </body>{pucks}
+  </worldbody>
+  <equality>
+    <weld body1="mocap" body2="hand" solref="{2 * TIMESTEP} 1"/>
+  </equality>
+</mujoco>
+"""
+
+
+def _scaled(low, high, scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """Scale x and y of a box around its centre; a third (z) coordinate stays."""
+    low, high = np.array(low, dtype=np.float64), np.array(high, dtype=np.float64)
+    centre, half = (low + high) / 2, (high - low) / 2
+    half[:2] *= scale
+    return centre - half, centre + half
+
+
+class RobotEnv(gym.Env):
+    """Goal-image interface as in PointNavEnv: `reset` puts the goal's image in `info["goal_image"]`;
+    every info has `goal_distance` (hand distance + puck distances, metres), `hand_distance`,
+    `puck_distance`, `success`, the end effector's xy in `position` and the goal's in `goal_position`."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 1 / (TIMESTEP * FRAME_SKIP)}
+
+    def __init__(
+        self,
+        task: str = "reach",
+        workspace_scale: float = 1.0,
+        camera_lookat=CAMERA["lookat"],
+        camera_distance: float = CAMERA["distance"],
+        camera_elevation: float = CAMERA["elevation"],
+        camera_azimuth: float = CAMERA["azimuth"],
+        render_mode: str | None = None,
+    ):
+        if task not in TASKS:
+            raise ValueError(f"task must be one of {', '.join(TASKS)}, got {task!r}")
+        if workspace_scale <= 0:
+            raise ValueError(f"workspace_scale must be positive, got {workspace_scale}")
+        mujoco_gl.require()
+        self.task_name = task
+        self.task = spec = TASKS[task]
+        self.workspace_scale = float(workspace_scale)
+        self.render_mode = render_mode
+        self.n_pucks = len(spec.puck_starts)
+        self.hand_low, self.hand_high = _scaled(spec.hand_low, spec.hand_high, workspace_scale)
+        self.hand_goal_low, self.hand_goal_high = _scaled(spec.hand_goal_low, spec.hand_goal_high, workspace_scale)
+        self.puck_goal_ranges = [_scaled(lo, hi, workspace_scale) for lo, hi in zip(spec.puck_goal_lows, spec.puck_goal_highs)]
+        # The hand starts at the centre of its box, but on the robot's side (low y) where pucks start in it.
+        self.hand_start = (self.hand_low + self.hand_high) / 2
+        if self.n_pucks:
+            self.hand_start[1] = self.hand_low[1]
+        self.puck_starts = np.array(spec.puck_starts, dtype=np.float64).reshape(-1, 2)
+
+        self.model = mujoco.MjModel.from_xml_string(scene_xml(self.n_pucks))
+        self.data = mujoco.MjData(self.model)
+        self._goal_data = mujoco.MjData(self.model)  # scratch state the goal image is rendered from
+        self.camera = mujoco.MjvCamera()
+        self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        self.camera.lookat[:] = camera_lookat
+        self.camera.distance = camera_distance
+        self.camera.elevation = camera_elevation
+        self.camera.azimuth = camera_azimuth
+        self._renderer = None  # made at the first render, so an env can be built before a fork
+
+        self.observation_space = spaces.Box(0, 255, (IMAGE_SIZE, IMAGE_SIZE, 3), dtype=np.uint8)
+        self.action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
+        self.goal_hand = self.hand_start.copy()
+        self.goal_pucks = self.puck_starts.copy()
+
+    # State ----------------------------------------------------------------------------------------
+    @property
+    def hand_position(self) -> np.ndarray:
+        return self.data.qpos[:3].copy()
+
+    @property
+    def puck_positions(self) -> np.ndarray:
+        return self.data.qpos[3:].reshape(-1, 2).copy()
+
+    @staticmethod
+    def _place(model, data, hand: np.ndarray, pucks: np.ndarray) -> None:
+        mujoco.mj_resetData(model, data)
+        data.qpos[:3] = hand
+        data.qpos[3:] = np.asarray(pucks, dtype=np.float64).reshape(-1)
+        data.mocap_pos[0] = hand
+        mujoco.mj_forward(model, data)
+
+    def set_positions(self, hand, pucks=()) -> None:
+        """Put the hand (xyz, clipped to its box) and the pucks (xy each) there, at rest."""
+        self._place(self.model, self.data, np.clip(hand, self.hand_low, self.hand_high), pucks)
+
+    # Goals ----------------------------------------------------------------------------------------
+    def _sample_goal(self) -> tuple[np.ndarray, np.ndarray]:
+        while True:
+            hand = self.np_random.uniform(self.hand_low, self.hand_high)
+            hand[:2] = self.np_random.uniform(self.hand_goal_low, self.hand_goal_high)
+            pucks = np.array([self.np_random.uniform(lo, hi) for lo, hi in self.puck_goal_ranges]).reshape(-1, 2)
+            points = np.vstack([hand[None, :2], pucks])
+            gaps = np.linalg.norm(points[:, None] - points[None], axis=-1)[np.triu_indices(len(points), 1)]
+            if np.all(gaps > self.task.separation):
+                return hand, pucks
+
+    # Rendering ------------------------------------------------------------------------------------
+    def _render_data(self, data) -> np.ndarray:
+        if self._renderer is None:
+            try:
+                self._renderer = mujoco.Renderer(self.model, IMAGE_SIZE, IMAGE_SIZE, max_geom=16)
+            except Exception as error:  # noqa: BLE001 - any GL failure gets the same one-line advice
+                raise mujoco_gl.render_error(error) from error
+            flags = self._renderer.scene.flags
+            for flag in ("mjRND_SHADOW", "mjRND_REFLECTION", "mjRND_SKYBOX", "mjRND_FOG", "mjRND_HAZE"):
+                flags[getattr(mujoco.mjtRndFlag, flag)] = False
+        self._renderer.update_scene(data, camera=self.camera)
+        return self._renderer.render()
+
+    def render_state(self, hand, pucks=()) -> np.ndarray:
+        """The image of the scene with the hand and pucks there (the live state is untouched)."""
+        self._place(self.model, self._goal_data, hand, pucks)
+        return self._render_data(self._goal_data)
+
+    def render(self):
+        return self._render_data(self.data)
+
+    # Gymnasium API --------------------------------------------------------------------------------
+    def _info(self) -> dict:
+        hand, pucks = self.hand_position, self.puck_positions
+        if self.n_pucks:
+            hand_distance = float(np.linalg.norm(hand[:2] - self.goal_hand[:2]))
+        else:
+            hand_distance = float(np.linalg.norm(hand - self.goal_hand))
+        puck_distance = float(np.linalg.norm(pucks - self.goal_pucks, axis=1).sum())
+        distance = hand_distance + puck_distance
+        return {
+            "goal_distance": distance,
+            "hand_distance": hand_distance,
+            "puck_distance": puck_distance,
+            "success": distance < SUCCESS_DISTANCE,
+            "position": hand[:2].copy(),
+            "goal_position": self.goal_hand[:2].copy(),
+            "puck_positions": pucks,
+        }
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.goal_hand, self.goal_pucks = self._sample_goal()
+        self._place(self.model, self.data, self.hand_start, self.puck_starts)
+        info = self._info()
+        info["goal_image"] = self.render_state(self.goal_hand, self.goal_pucks)
+        return self.render(), info
+
+    def step(self, action):
+        delta = np.clip(np.asarray(action, dtype=np.float64).reshape(3), -1.0, 1.0) * ACTION_SCALE
+        self.data.mocap_pos[0] = np.clip(self.data.mocap_pos[0] + delta, self.hand_low, self.hand_high)
+        mujoco.mj_step(self.model, self.data, nstep=FRAME_SKIP)
+        mujoco.mj_forward(self.model, self.data)  # positions (and the image) of the state after the step
+        info = self._info()
+        # Episodes never terminate early; the TimeLimit wrapper truncates them at l steps.
+        return self.render(), -info["goal_distance"], False, False, info
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
