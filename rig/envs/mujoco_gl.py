@@ -27,6 +27,9 @@ def _probe_egl() -> str | None:
         lib = ctypes.CDLL("libEGL.so.1")
     except OSError:
         return "libEGL.so.1 not found (Debian package libegl1)"
+    # PyOpenGL's EGL platform takes its GL entry points from libOpenGL or libGL.
+    if ctypes.util.find_library("OpenGL") is None and ctypes.util.find_library("GL") is None:
+        return "libGL not found (Debian package libgl1)"
     lib.eglGetProcAddress.restype = ctypes.c_void_p
     lib.eglGetProcAddress.argtypes = [ctypes.c_char_p]
     query_address = lib.eglGetProcAddress(b"eglQueryDevicesEXT")

@@ -11,7 +11,10 @@ z component of the action is ignored there.
 
 The pucks slide on x/y joints a few millimetres above the table: the table is drawn but not
 simulated as a contact, the joints' friction loss and damping stand in for table friction. That
-keeps the pucks flat, the physics cheap and a goal state exact to set.
+keeps the pucks flat, the physics cheap and a goal state exact to set. All motion is planar, so a
+puck collides as a sphere of its radius at its centre, a height the finger spans (the cylinder's
+outline there): sphere-capsule and sphere-sphere contacts are exact, where the general convex
+collider gave tilted normals that sent a head-on push sideways.
 
 Observations are 48x48x3 uint8 images from a free camera (lookat, distance, elevation, azimuth are
 parameters); `workspace_scale` scales the hand box and the goal ranges in x and y around their
@@ -39,8 +42,14 @@ FRAME_SKIP = 10  # physics substeps (of TIMESTEP) per env step
 TIMESTEP = 0.002
 HAND_Z = 0.06  # push and multipush hand height
 PUCK_RADIUS = 0.04
+# Thin enough that the hand, starting at y = 0.55 in front of the puck at (0, 0.6), clears it by 3 mm.
+FINGER_RADIUS = 0.007
 PUCK_HALF_HEIGHT = 0.02
 PUCK_MASS = 0.1
+# Table friction, on the pucks' joints: the damping (time constant 0.0125 s) stops a hit puck within
+# about a centimetre, so a puck goes where the hand pushes it rather than gliding off.
+PUCK_DAMPING = 8.0
+PUCK_FRICTION = 0.5  # N, about mu 0.5 at the puck's weight
 SUCCESS_DISTANCE = 0.06  # on goal_distance = hand distance + puck distances
 GOAL_SEPARATION = 0.08  # multipush: every pair of goal positions at least this far apart
 CAMERA = {"lookat": (0.0, 0.85, 0.2), "distance": 0.3, "elevation": -45.0, "azimuth": 270.0}
@@ -81,10 +90,10 @@ def scene_xml(n_pucks: int) -> str:
     pucks = "".join(
         f"""
     <body name="puck{i}" pos="0 0 {PUCK_HALF_HEIGHT + 0.002}">
-      <joint name="puck{i}_x" type="slide" axis="1 0 0" damping="2" frictionloss="0.3"/>
-      <joint name="puck{i}_y" type="slide" axis="0 1 0" damping="2" frictionloss="0.3"/>
-      <geom type="cylinder" size="{PUCK_RADIUS} {PUCK_HALF_HEIGHT}" mass="{PUCK_MASS}" rgba="{PUCK_COLORS[i]}"
-            contype="1" conaffinity="1"/>
+      <joint name="puck{i}_x" type="slide" axis="1 0 0" damping="{PUCK_DAMPING}" frictionloss="{PUCK_FRICTION}"/>
+      <joint name="puck{i}_y" type="slide" axis="0 1 0" damping="{PUCK_DAMPING}" frictionloss="{PUCK_FRICTION}"/>
+      <geom type="cylinder" size="{PUCK_RADIUS} {PUCK_HALF_HEIGHT}" mass="{PUCK_MASS}" rgba="{PUCK_COLORS[i]}"/>
+      <geom type="sphere" size="{PUCK_RADIUS}" mass="0" group="3" contype="1" conaffinity="1"/>
     </body>"""
         for i in range(n_pucks)
     )
@@ -108,7 +117,7 @@ def scene_xml(n_pucks: int) -> str:
       <joint name="hand_y" type="slide" axis="0 1 0" damping="5"/>
       <joint name="hand_z" type="slide" axis="0 0 1" damping="5"/>
       <geom name="hand" type="box" pos="0 0 0.02" size="0.022 0.022 0.015" mass="1" rgba="0.85 0.1 0.1 1"/>
-      <geom name="finger" type="capsule" fromto="0 0 0.005 0 0 -0.035" size="0.01" mass="0.1"
+      <geom name="finger" type="capsule" fromto="0 0 0.005 0 0 -0.04" size="{FINGER_RADIUS}" mass="0.1"
             rgba="0.25 0.25 0.25 1" contype="1" conaffinity="1"/>
     </body>{pucks}
   </worldbody>
@@ -162,6 +171,9 @@ class RobotEnv(gym.Env):
         if self.n_pucks:
             self.hand_start[1] = self.hand_low[1]
         self.puck_starts = np.array(spec.puck_starts, dtype=np.float64).reshape(-1, 2)
+        clearance = np.linalg.norm(self.puck_starts - self.hand_start[:2], axis=1) - PUCK_RADIUS - FINGER_RADIUS
+        if np.any(clearance <= 0):
+            raise ValueError(f"workspace_scale {workspace_scale} starts the hand inside a puck in {task}")
 
         self.model = mujoco.MjModel.from_xml_string(scene_xml(self.n_pucks))
         self.data = mujoco.MjData(self.model)
@@ -202,7 +214,7 @@ class RobotEnv(gym.Env):
 
     # Goals ----------------------------------------------------------------------------------------
     def _sample_goal(self) -> tuple[np.ndarray, np.ndarray]:
-        while True:
+        for _ in range(10_000):  # the SPEC's ranges need about two tries; a tiny workspace may need more
             hand = self.np_random.uniform(self.hand_low, self.hand_high)
             hand[:2] = self.np_random.uniform(self.hand_goal_low, self.hand_goal_high)
             pucks = np.array([self.np_random.uniform(lo, hi) for lo, hi in self.puck_goal_ranges]).reshape(-1, 2)
@@ -210,6 +222,7 @@ class RobotEnv(gym.Env):
             gaps = np.linalg.norm(points[:, None] - points[None], axis=-1)[np.triu_indices(len(points), 1)]
             if np.all(gaps > self.task.separation):
                 return hand, pucks
+        raise RuntimeError(f"no goal with every pair {self.task.separation} m apart at workspace_scale {self.workspace_scale}")
 
     # Rendering ------------------------------------------------------------------------------------
     def _render_data(self, data) -> np.ndarray:

@@ -1,0 +1,197 @@
+"""The MuJoCo robot envs: gymnasium conformance, determinism, images, pushing, goals, the hand box."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import rig.envs  # noqa: F401 - registers the ids
+from rig.envs import ENV_IDS, MAX_PATH_LENGTH, make_env, mujoco_gl
+from rig.envs.robot import GOAL_SEPARATION, HAND_Z, RobotEnv
+
+IDS = ["rig/Reach-v0", "rig/Push-v0", "rig/MultiPush-v0"]
+INFO_KEYS = {"goal_distance", "hand_distance", "puck_distance", "success", "position", "goal_position"}
+
+
+@pytest.fixture
+def make():
+    envs = []
+
+    def _make(task: str, **kwargs) -> RobotEnv:
+        envs.append(RobotEnv(task, **kwargs))
+        return envs[-1]
+
+    yield _make
+    for env in envs:
+        env.close()
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_check_env_and_interface(env_id):
+    env = gym.make(env_id)
+    try:
+        check_env(env.unwrapped, skip_render_check=False)
+        assert env.spec.max_episode_steps == MAX_PATH_LENGTH
+        assert env.observation_space == gym.spaces.Box(0, 255, (48, 48, 3), np.uint8)
+        # One action space for the whole curriculum reach -> push -> multipush.
+        assert env.action_space == gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+        obs, info = env.reset(seed=0)
+        assert INFO_KEYS <= info.keys() and info["goal_image"].shape == (48, 48, 3)
+        assert info["goal_image"].dtype == np.uint8
+        _, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert INFO_KEYS <= info.keys() and not terminated and not truncated
+        assert reward == -info["goal_distance"]
+        assert info["goal_distance"] == pytest.approx(info["hand_distance"] + info["puck_distance"])
+        assert info["success"] == (info["goal_distance"] < 0.06)
+    finally:
+        env.close()
+
+
+def test_short_names():
+    assert {ENV_IDS[name] for name in ("reach", "push", "multipush")} == set(IDS)
+    env = make_env("push")
+    assert env.unwrapped.task_name == "push" and env.spec.max_episode_steps == MAX_PATH_LENGTH
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_seeded_rollouts_identical(env_id):
+    def rollout():
+        env = gym.make(env_id)
+        obs, info = env.reset(seed=123)
+        env.action_space.seed(7)
+        frames, states = [obs, info["goal_image"]], [info["goal_position"]]
+        for _ in range(20):
+            obs, _, _, _, info = env.step(env.action_space.sample())
+            frames.append(obs)
+            states.append(np.concatenate([info["position"], info["puck_positions"].ravel()]))
+        env.close()
+        return np.stack(frames), np.concatenate(states)
+
+    (frames_a, states_a), (frames_b, states_b) = rollout(), rollout()
+    np.testing.assert_array_equal(frames_a, frames_b)
+    np.testing.assert_array_equal(states_a, states_b)
+
+
+def test_images_change_with_hand_and_puck(make):
+    env = make("reach")
+    obs, _ = env.reset(seed=0)
+    moved, _, _, _, _ = env.step(np.array([1.0, 0.0, 0.0]))
+    assert np.abs(moved.astype(int) - obs).sum() > 0
+
+    env = make("multipush")
+    env.reset(seed=0)
+    hand = env.hand_position
+    base = env.render_state(hand, env.puck_starts)
+    for i in range(env.n_pucks):
+        pucks = env.puck_starts.copy()
+        pucks[i, 1] += 0.08
+        assert (np.abs(env.render_state(hand, pucks).astype(int) - base).sum(axis=-1) > 30).sum() >= 10
+
+
+def test_hand_pushes_puck(make):
+    env = make("push")
+    env.reset(seed=0)
+    start = env.puck_positions[0].copy()
+    for _ in range(10):
+        _, _, _, _, info = env.step(np.array([0.0, 1.0, 0.0]))  # through the puck, away from the robot
+    moved = info["puck_positions"][0] - start
+    assert moved[1] > 0.05 and abs(moved[0]) < 0.01
+    # A hand that stays clear of the puck leaves it where it is.
+    env.reset(seed=0)
+    for _ in range(10):
+        _, _, _, _, info = env.step(np.array([1.0, 0.0, 0.0]))
+    np.testing.assert_allclose(info["puck_positions"][0], start, atol=1e-6)
+
+
+@pytest.mark.parametrize("task", ["reach", "push", "multipush"])
+def test_goal_image_is_the_goal_state(make, task):
+    env = make(task)
+    for seed in range(3):
+        obs, info = env.reset(seed=seed)
+        np.testing.assert_array_equal(info["goal_position"], env.goal_hand[:2])
+        # Rendering the goal state left the live scene alone...
+        np.testing.assert_array_equal(env.render(), obs)
+        # ...and the live scene put in the goal state shows exactly the goal image.
+        env.set_positions(env.goal_hand, env.goal_pucks)
+        np.testing.assert_array_equal(env.render(), info["goal_image"])
+        assert env._info()["goal_distance"] == pytest.approx(0.0, abs=1e-9)
+        assert env._info()["success"]
+
+
+def test_goal_ranges(make):
+    env = make("multipush")
+    points = []
+    for seed in range(300):
+        env.reset(seed=seed)
+        points.append(np.vstack([env.goal_hand[None, :2], env.goal_pucks]))
+    points = np.stack(points)  # (episodes, hand + 2 pucks, xy)
+    for a, b in ((0, 1), (0, 2), (1, 2)):
+        assert np.linalg.norm(points[:, a] - points[:, b], axis=-1).min() > GOAL_SEPARATION
+    assert np.all(np.abs(points[:, 0, 0]) <= 0.05)
+    assert np.all((points[:, 1, 0] >= 0) & (points[:, 1, 0] <= 0.2))
+    assert np.all((points[:, 2, 0] >= -0.2) & (points[:, 2, 0] <= 0))
+    assert np.all((points[:, 1:, 1] >= 0.5) & (points[:, 1:, 1] <= 0.7))
+
+    env = make("push")
+    goals = np.array([[*env.reset(seed=s)[1]["goal_position"], *env.goal_pucks[0]] for s in range(200)])
+    assert goals.min(axis=0) == pytest.approx([-0.1, 0.55, -0.2, 0.5], abs=0.02)
+    assert goals.max(axis=0) == pytest.approx([0.1, 0.65, 0.2, 0.7], abs=0.02)
+
+
+@pytest.mark.parametrize("task", ["reach", "push", "multipush"])
+def test_hand_stays_in_box(make, task):
+    env = make(task)
+    env.reset(seed=1)
+    rng = np.random.default_rng(1)
+    # Saturated runs into every corner of the box (actions beyond [-1, 1] too), then random actions.
+    corners = [np.array([sx, sy, sz]) for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
+    actions = [3 * corner for corner in corners for _ in range(25)] + list(rng.uniform(-1, 1, (50, 3)))
+    positions = []
+    for action in actions:
+        env.step(action)
+        positions.append(env.hand_position)
+    positions = np.array(positions)
+    tolerance = 0.003  # the welded hand lags its clipped mocap target by about a millimetre
+    assert np.all(positions >= env.hand_low - tolerance) and np.all(positions <= env.hand_high + tolerance)
+    assert np.all(env.data.mocap_pos[0] >= env.hand_low) and np.all(env.data.mocap_pos[0] <= env.hand_high)
+    # The walls were reached.
+    assert np.all(positions[:, :2].max(axis=0) > env.hand_high[:2] - 0.005)
+    assert np.all(positions[:, :2].min(axis=0) < env.hand_low[:2] + 0.005)
+    if task != "reach":
+        np.testing.assert_allclose(positions[:, 2], HAND_Z, atol=1e-3)  # the z action is ignored
+
+
+def test_workspace_scale_and_camera(make):
+    small, large = make("reach", workspace_scale=0.5), make("reach", workspace_scale=2.0)
+    base = make("reach")
+    np.testing.assert_allclose(small.hand_high[:2] - small.hand_low[:2], [0.2, 0.1])
+    np.testing.assert_allclose(large.hand_high[:2] - large.hand_low[:2], [0.8, 0.4])
+    np.testing.assert_allclose(large.hand_low[2], base.hand_low[2])  # z range stays
+    np.testing.assert_allclose((large.hand_low + large.hand_high) / 2, (base.hand_low + base.hand_high) / 2)
+    with pytest.raises(ValueError, match="inside a puck"):
+        make("push", workspace_scale=0.5)  # the hand would start inside the puck
+    turned = make("reach", camera_azimuth=240.0, camera_elevation=-60.0, camera_distance=0.5)
+    obs_base, _ = base.reset(seed=0)
+    obs_turned, _ = turned.reset(seed=0)
+    assert np.abs(obs_base.astype(int) - obs_turned).sum() > 0
+
+
+def test_gl_error_names_the_package(monkeypatch):
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
+    monkeypatch.setattr(mujoco_gl, "_failure", None)
+    monkeypatch.setattr(mujoco_gl, "_late", False)
+    monkeypatch.setitem(mujoco_gl._PROBES, "egl", lambda: "libEGL.so.1 not found (Debian package libegl1)")
+    monkeypatch.setitem(mujoco_gl._PROBES, "osmesa", lambda: "libOSMesa not found (Debian package libosmesa6)")
+    monkeypatch.setattr(mujoco_gl.sys, "modules", {})
+    assert mujoco_gl.select() is None
+    with pytest.raises(RuntimeError, match="libegl1.*libosmesa6") as error:
+        mujoco_gl.require()
+    assert "\n" not in str(error.value)
+    # The first backend that works is chosen, EGL first.
+    monkeypatch.setitem(mujoco_gl._PROBES, "osmesa", lambda: None)
+    assert mujoco_gl.select() == "osmesa"
+    mujoco_gl.require()
