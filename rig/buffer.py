@@ -1,0 +1,162 @@
+"""The latent replay buffer: whole trajectories, frames stored once as uint8, goal relabelling.
+
+A trajectory of T transitions stores its T + 1 frames back to back; transition t of it uses frames
+t (s) and t + 1 (s'). Capacity counts transitions and may change at run time: the oldest whole
+trajectories are dropped until the rest fit (the paper cuts trajectories, not transitions), the
+newest is always kept. Latents z = mu(x) are stored beside the frames and refreshed after every
+VAE update, so rewards r = -||z(s') - z_g|| are recomputed from current latents at each sample.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import torch
+
+
+class _Fifo:
+    """Rows appended at the back, dropped from the front, addressed by ever-growing absolute indices.
+
+    Storage is one array; when the back runs out of room the live rows move to a fresh array with
+    half again as much room, so memory follows the live size (shrinks too) at O(1) amortised cost.
+    """
+
+    def __init__(self, row_shape: tuple[int, ...], dtype):
+        self._data = np.empty((0, *row_shape), dtype=dtype)
+        self._start = 0  # array position of the first live row
+        self._end = 0
+        self.base = 0  # absolute index of the first live row
+
+    def __len__(self) -> int:
+        return self._end - self._start
+
+    @property
+    def nbytes(self) -> int:
+        return self._data.nbytes
+
+    def append(self, rows: np.ndarray) -> int:
+        """Appends rows; returns the absolute index of the first one."""
+        if self._end + len(rows) > len(self._data):
+            live = len(self)
+            data = np.empty((live + len(rows) + (live + len(rows)) // 2, *self._data.shape[1:]), self._data.dtype)
+            data[:live] = self._data[self._start:self._end]
+            self._data, self._start, self._end = data, 0, live
+        first = self.base + len(self)
+        self._data[self._end:self._end + len(rows)] = rows
+        self._end += len(rows)
+        return first
+
+    def drop_front(self, n: int) -> None:
+        self._start += n
+        self.base += n
+
+    def view(self) -> np.ndarray:
+        """The live rows; position p holds absolute index base + p."""
+        return self._data[self._start:self._end]
+
+
+@dataclass(frozen=True)
+class Batch:
+    """A relabelled SAC batch in latent space."""
+    obs: torch.Tensor
+    """z_s (B, d)"""
+    goal: torch.Tensor
+    """relabelled z_g (B, d)"""
+    action: torch.Tensor
+    """a (B, |A|)"""
+    reward: torch.Tensor
+    """r = -||z(s') - z_g||_2 (B,)"""
+    next_obs: torch.Tensor
+    """z_s' (B, d)"""
+
+
+class LatentReplayBuffer:
+    def __init__(self, capacity: int, frame_shape: tuple[int, ...], action_dim: int, latent_dim: int,
+                 rng: np.random.Generator):
+        self.capacity = capacity
+        self.latent_dim = latent_dim
+        self.rng = rng
+        self.frames = _Fifo(frame_shape, np.uint8)
+        self.latents = _Fifo((latent_dim,), np.float32)
+        # Per transition: its action, rollout goal, the absolute index of its s' frame and of the
+        # last transition of its trajectory (the range of the future strategy).
+        self.actions = _Fifo((action_dim,), np.float32)
+        self.goals = _Fifo((latent_dim,), np.float32)
+        self.next_frame = _Fifo((), np.int64)
+        self.episode_last = _Fifo((), np.int64)
+        self._trajectories: list[tuple[int, int]] = []  # (frames, transitions), oldest first
+
+    def __len__(self) -> int:
+        """Stored transitions."""
+        return len(self.actions)
+
+    @property
+    def nbytes(self) -> int:
+        parts = (self.frames, self.latents, self.actions, self.goals, self.next_frame, self.episode_last)
+        return sum(p.nbytes for p in parts)
+
+    def add_trajectory(self, frames: np.ndarray, latents: np.ndarray, actions: np.ndarray, goal: np.ndarray) -> None:
+        """frames/latents (T + 1, ...) of s_0..s_T, actions (T, |A|), the rollout goal z_g (d,)."""
+        steps = len(actions)
+        if steps < 1 or len(frames) != steps + 1 or len(latents) != steps + 1:
+            raise ValueError(f"a trajectory needs T >= 1 actions and T + 1 frames, got {steps} and {len(frames)}")
+        first_frame = self.frames.append(frames)
+        self.latents.append(latents)
+        first = self.actions.append(actions)
+        self.goals.append(np.broadcast_to(goal, (steps, self.latent_dim)))
+        self.next_frame.append(first_frame + 1 + np.arange(steps))
+        self.episode_last.append(np.full(steps, first + steps - 1))
+        self._trajectories.append((steps + 1, steps))
+        self._trim()
+
+    def set_capacity(self, capacity: int) -> None:
+        """N_b: growing drops nothing; shrinking drops the oldest whole trajectories."""
+        self.capacity = capacity
+        self._trim()
+
+    def _trim(self) -> None:
+        while len(self._trajectories) > 1 and len(self) > self.capacity:
+            n_frames, n_steps = self._trajectories.pop(0)
+            for fifo in (self.frames, self.latents):
+                fifo.drop_front(n_frames)
+            for fifo in (self.actions, self.goals, self.next_frame, self.episode_last):
+                fifo.drop_front(n_steps)
+
+    def refresh_latents(self, encode: Callable[[np.ndarray], np.ndarray]) -> None:
+        """Re-encodes every stored frame with the current encoder (after each VAE update)."""
+        self.latents.view()[:] = encode(self.frames.view())
+
+    def sample_frames(self, batch_size: int, half: int) -> np.ndarray:
+        """Uniform frames from one half by absolute index parity (0: VAE train, 1: held-out test).
+
+        The parity of an absolute index never changes, so an image stays in its half after trims.
+        """
+        first = (half - self.frames.base) % 2  # position of the half's first frame
+        count = (len(self.frames) - first + 1) // 2
+        if count < 1:
+            raise ValueError("the buffer holds no frame of that half yet")
+        return self.frames.view()[first + 2 * self.rng.integers(count, size=batch_size)]
+
+    def sample(self, batch_size: int, rollout_fraction: float, prior_fraction: float, reward_scale: float = 1.0) -> Batch:
+        """Uniform transitions, relabelled: a fraction keeps its rollout goal, a fraction gets
+        z ~ N(0, I), the rest the s' latent of a uniform step j in [t, end of its trajectory]."""
+        t = self.rng.integers(len(self), size=batch_size)
+        latents, frame_base, step_base = self.latents.view(), self.frames.base, self.actions.base
+        next_pos = self.next_frame.view()[t] - frame_base
+        obs, next_obs = latents[next_pos - 1], latents[next_pos]
+
+        goal = self.goals.view()[t].copy()
+        n_rollout, n_prior = int(batch_size * rollout_fraction), int(batch_size * prior_fraction)
+        prior = slice(n_rollout, n_rollout + n_prior)
+        goal[prior] = self.rng.standard_normal((n_prior, self.latent_dim), dtype=np.float32)
+        future = np.arange(n_rollout + n_prior, batch_size)
+        last = self.episode_last.view()[t[future]] - step_base
+        j = self.rng.integers(t[future], last + 1)  # inclusive of the step itself and the last one
+        goal[future] = latents[self.next_frame.view()[j] - frame_base]
+
+        reward = -reward_scale * np.linalg.norm(next_obs - goal, axis=1)
+        return Batch(obs=torch.from_numpy(obs), goal=torch.from_numpy(goal),
+                     action=torch.from_numpy(self.actions.view()[t]),
+                     reward=torch.from_numpy(reward.astype(np.float32)), next_obs=torch.from_numpy(next_obs))

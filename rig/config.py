@@ -1,0 +1,189 @@
+"""The trainer's configuration and the three profiles (`paper`, `quick`, `smoke`).
+
+`TrainConfig()` holds the paper's reference values; a profile is a set of overrides of sizes and
+counts, never of the algorithm. `make_config(profile, **overrides)` applies one and validates.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass
+from typing import Literal
+
+Mode = Literal["autotune", "fixed"]
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    # --- run ---
+    env: str = "nowall"
+    """short env name (nowall, multiwall, multicolor, ...) or a registered gymnasium id"""
+    mode: Mode = "autotune"
+    """autotune: N_e, N_b, N_theta from xi * (-beta-ELBO); fixed: plain RIG with n_e, n_b, n_theta"""
+    seed: int = 0
+    """seeds numpy, torch and the env"""
+    profile: str = "paper"
+    """the profile these values came from (recorded, not used)"""
+    epochs: int = 50
+    """training epochs (authors' configs: 50 for the static envs)"""
+    max_path_length: int = 50
+    """l: episode length; episodes never terminate early"""
+    threads: int = 0
+    """torch intra-op threads; 0 leaves torch's default"""
+
+    # --- the three counts and the auto-tune rule (SPEC section 1) ---
+    xi: float = 1.0
+    """scale of -beta-ELBO in the auto-tune rule"""
+    n_e: int = 3000
+    """exploration env steps per epoch (fixed mode; autotune's value before the first -ELBO)"""
+    n_b: int = 300_000
+    """replay-buffer capacity in transitions (fixed mode; autotune's value before the first -ELBO)"""
+    n_theta: int = 3000
+    """SAC gradient updates per epoch (fixed mode; autotune's value before the first -ELBO)"""
+    n_min: int = 100
+    """lower clip of N_e and N_theta in autotune mode"""
+    n_max: int = 6000
+    """upper clip of N_e and N_theta in autotune mode"""
+    n_b_min: int = 100
+    """lower clip of N_b in autotune mode"""
+    n_b_max: int = 300_000
+    """upper clip of N_b in autotune mode"""
+
+    # --- data collection ---
+    warmup_steps: int = 10_000
+    """env steps collected by the initial stochastic policy before the first epoch"""
+    eval_episodes: int = 10
+    """deterministic evaluation episodes per epoch, goals from the env"""
+
+    # --- beta-VAE (SPEC section 3) ---
+    latent_dim: int = 4
+    """size of z"""
+    beta: float = 5.0
+    """weight of the KL term (the reference's 20 collapses nowall's posterior under rig.vae's -ELBO)"""
+    vae_lr: float = 1e-3
+    """Adam learning rate of the VAE"""
+    vae_pretrain_images: int = 10_000
+    """goal images rendered for pretraining (90/10 train/test split)"""
+    vae_pretrain_epochs: int = 50
+    """passes over the pretraining images"""
+    vae_pretrain_batch_size: int = 64
+    """batch size of pretraining"""
+    vae_batches: int = 1000
+    """k: VAE fine-tuning batches per epoch on the buffer's train half"""
+    vae_batch_size: int = 128
+    """batch size of online fine-tuning"""
+    elbo_batches: int = 1000
+    """test batches of the -ELBO measurement on the buffer's held-out half"""
+    elbo_batch_size: int = 128
+    """batch size of the -ELBO measurement"""
+
+    # --- SAC (SPEC section 3) ---
+    hidden_sizes: tuple[int, ...] = (400, 300)
+    """hidden layers of the policy and of each Q-network"""
+    batch_size: int = 1024
+    """SAC batch size"""
+    policy_lr: float = 1e-3
+    """Adam learning rate of the policy"""
+    q_lr: float = 1e-3
+    """Adam learning rate of the twin Q-networks"""
+    alpha_lr: float = 1e-3
+    """Adam learning rate of the entropy temperature (target entropy -|A|)"""
+    gamma: float = 0.99
+    """discount"""
+    tau: float = 1e-3
+    """Polyak rate of the target Q-networks, every update"""
+    reward_scale: float = 1.0
+    """multiplies r = -||z(s') - z_g||"""
+
+    # --- goal relabelling (SPEC section 3) ---
+    relabel_rollout: float = 0.2
+    """fraction of each batch that keeps its rollout goal"""
+    relabel_prior: float = 0.5
+    """fraction relabelled with a fresh prior sample z ~ N(0, I)"""
+    # the rest (0.3) are relabelled with a future next-observation of the same episode
+
+    def __post_init__(self):
+        _check(self.mode in ("autotune", "fixed"), f"mode must be 'autotune' or 'fixed', got {self.mode!r}")
+        _check(self.xi > 0, f"xi must be > 0, got {self.xi}")
+        for name in ("n_e", "n_b", "n_theta", "n_min", "n_b_min", "epochs", "max_path_length", "eval_episodes",
+                     "latent_dim", "batch_size", "vae_batch_size", "elbo_batches", "elbo_batch_size",
+                     "vae_pretrain_batch_size"):
+            _check(getattr(self, name) >= 1, f"{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("warmup_steps", "vae_pretrain_epochs", "vae_batches", "threads"):
+            _check(getattr(self, name) >= 0, f"{name} must be >= 0, got {getattr(self, name)}")
+        _check(self.n_min <= self.n_max, f"n_min ({self.n_min}) must be <= n_max ({self.n_max})")
+        _check(self.n_b_min <= self.n_b_max, f"n_b_min ({self.n_b_min}) must be <= n_b_max ({self.n_b_max})")
+        _check(self.vae_pretrain_images >= 10, f"vae_pretrain_images must be >= 10, got {self.vae_pretrain_images}")
+        _check(self.n_b >= self.max_path_length,
+               f"n_b ({self.n_b}) must hold at least one episode of {self.max_path_length} steps")
+        fractions = (self.relabel_rollout, self.relabel_prior)
+        _check(all(0 <= f <= 1 for f in fractions) and sum(fractions) <= 1,
+               "relabel_rollout and relabel_prior must be in [0, 1] and sum to at most 1")
+        _check(0 < self.gamma <= 1 and 0 < self.tau <= 1, "gamma and tau must be in (0, 1]")
+        _check(len(self.hidden_sizes) >= 1 and min(self.hidden_sizes) >= 1, "hidden_sizes must be positive")
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), indent=2)
+
+    @classmethod
+    def from_dict(cls, values: dict) -> TrainConfig:
+        values = dict(values)
+        if "hidden_sizes" in values:
+            values["hidden_sizes"] = tuple(values["hidden_sizes"])
+        return cls(**values)
+
+
+def _check(ok: bool, message: str) -> None:
+    if not ok:
+        raise ValueError(message)
+
+
+# A profile changes sizes and counts only. `quick` divides every count of the paper by 10 and
+# shrinks the networks, the batches and the VAE's passes so that one trial costs about a core-minute
+# and a 40-trial, 4-worker study of it fits in well under an hour on 2 cores; the point env still
+# learns to reach its goals at that size. `smoke` is a few seconds, for tests.
+PROFILES: dict[str, dict] = {
+    "paper": {},
+    "quick": dict(
+        epochs=15,
+        n_e=300, n_b=30_000, n_theta=300,
+        n_min=10, n_max=600, n_b_min=10, n_b_max=30_000,
+        warmup_steps=1000,
+        eval_episodes=5,
+        vae_pretrain_images=1000, vae_pretrain_epochs=10,
+        vae_batches=50, elbo_batches=10,
+        hidden_sizes=(128, 128), batch_size=256,
+    ),
+    "smoke": dict(
+        epochs=3,
+        n_e=50, n_b=2_000, n_theta=50,
+        n_min=5, n_max=100, n_b_min=50, n_b_max=5_000,
+        warmup_steps=100,
+        eval_episodes=2,
+        vae_pretrain_images=100, vae_pretrain_epochs=2,
+        vae_batches=5, vae_batch_size=32, elbo_batches=2, elbo_batch_size=32,
+        hidden_sizes=(32, 32), batch_size=64,
+    ),
+}
+
+FIELD_NAMES = frozenset(f.name for f in dataclasses.fields(TrainConfig))
+
+
+def make_config(profile: str = "quick", **overrides) -> TrainConfig:
+    """The profile's values with `overrides` on top (None values are ignored); validated."""
+    if profile not in PROFILES:
+        raise ValueError(f"unknown profile {profile!r}; choose one of {', '.join(PROFILES)}")
+    overrides = {k: v for k, v in overrides.items() if v is not None}
+    unknown = set(overrides) - FIELD_NAMES
+    if unknown:
+        raise ValueError(f"unknown config field(s): {', '.join(sorted(unknown))}")
+    return TrainConfig(**{**PROFILES[profile], **overrides, "profile": profile})
+
+
+def describe(config: TrainConfig) -> str:
+    """One line per value that differs from the paper's, for the start of every run."""
+    paper = TrainConfig()
+    changed = [f"{f.name}={getattr(config, f.name)}" for f in dataclasses.fields(TrainConfig)
+               if getattr(config, f.name) != getattr(paper, f.name)]
+    return f"profile {config.profile}: " + (", ".join(changed) if changed else "the paper's values")

@@ -1,0 +1,141 @@
+"""Goal-conditioned SAC in latent space (Haarnoja et al. 2018, with learned temperature).
+
+The state is [z_s, z_g]. Twin Q-networks live in one module whose layers are batched matrix
+products over the two members, so both are evaluated in one pass.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from rig.buffer import Batch
+
+LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
+
+
+class EnsembleLinear(nn.Module):
+    """`members` independent linear layers applied as one batched matmul: (E, B, in) -> (E, B, out)."""
+
+    def __init__(self, members: int, in_features: int, out_features: int):
+        super().__init__()
+        bound = 1.0 / math.sqrt(in_features)  # nn.Linear's default initialisation, per member
+        self.weight = nn.Parameter(torch.empty(members, in_features, out_features).uniform_(-bound, bound))
+        self.bias = nn.Parameter(torch.empty(members, 1, out_features).uniform_(-bound, bound))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.baddbmm(self.bias, x, self.weight)
+
+
+class TwinQ(nn.Module):
+    """Q_1, Q_2 (s, g, a) -> (2, B)."""
+
+    def __init__(self, in_features: int, hidden_sizes: tuple[int, ...]):
+        super().__init__()
+        sizes = (in_features, *hidden_sizes)
+        layers: list[nn.Module] = []
+        for a, b in zip(sizes[:-1], sizes[1:]):
+            layers += [EnsembleLinear(2, a, b), nn.ReLU()]
+        layers.append(EnsembleLinear(2, sizes[-1], 1))
+        self.net = nn.Sequential(*layers)
+
+    def forward(self, state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        x = torch.cat([state, action], dim=1)
+        return self.net(x.expand(2, *x.shape)).squeeze(-1)
+
+
+def mlp(in_features: int, hidden_sizes: tuple[int, ...], out_features: int) -> nn.Sequential:
+    sizes = (in_features, *hidden_sizes)
+    layers: list[nn.Module] = []
+    for a, b in zip(sizes[:-1], sizes[1:]):
+        layers += [nn.Linear(a, b), nn.ReLU()]
+    return nn.Sequential(*layers, nn.Linear(sizes[-1], out_features))
+
+
+class TanhGaussianPolicy(nn.Module):
+    def __init__(self, state_dim: int, action_dim: int, hidden_sizes: tuple[int, ...]):
+        super().__init__()
+        self.net = mlp(state_dim, hidden_sizes, 2 * action_dim)
+
+    def forward(self, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """a ~ tanh(N(mu, sigma)) with its log-probability (change of variables through tanh)."""
+        mean, log_std = self.net(state).chunk(2, dim=-1)
+        std = log_std.clamp(LOG_STD_MIN, LOG_STD_MAX).exp()
+        u = mean + std * torch.randn_like(mean)
+        a = torch.tanh(u)
+        # log pi(a) = log N(u; mu, sigma) - sum log(1 - tanh(u)^2), the latter in a stable form
+        log_prob = (-0.5 * ((u - mean) / std).pow(2) - std.log() - 0.5 * math.log(2 * math.pi)).sum(-1)
+        log_prob = log_prob - (2 * (math.log(2) - u - F.softplus(-2 * u))).sum(-1)
+        return a, log_prob
+
+    def deterministic(self, state: torch.Tensor) -> torch.Tensor:
+        """tanh(mean), for evaluation."""
+        return torch.tanh(self.net(state).chunk(2, dim=-1)[0])
+
+
+@dataclass(frozen=True)
+class SACLosses:
+    q: torch.Tensor
+    policy: torch.Tensor
+    alpha: torch.Tensor
+
+
+class SAC:
+    def __init__(self, latent_dim: int, action_dim: int, hidden_sizes: tuple[int, ...], *, policy_lr: float,
+                 q_lr: float, alpha_lr: float, gamma: float, tau: float):
+        state_dim = 2 * latent_dim  # [z_s, z_g]
+        self.policy = TanhGaussianPolicy(state_dim, action_dim, hidden_sizes)
+        self.q = TwinQ(state_dim + action_dim, hidden_sizes)
+        self.q_target = TwinQ(state_dim + action_dim, hidden_sizes)
+        self.q_target.load_state_dict(self.q.state_dict())
+        self.q_target.requires_grad_(False)
+        self.log_alpha = torch.zeros(1, requires_grad=True)
+        self.target_entropy = -float(action_dim)
+        self.gamma, self.tau = gamma, tau
+        self.policy_optimizer = torch.optim.Adam(self.policy.parameters(), lr=policy_lr, foreach=True)
+        self.q_optimizer = torch.optim.Adam(self.q.parameters(), lr=q_lr, foreach=True)
+        self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=alpha_lr)
+        self._q_params = list(self.q.parameters())
+        self._q_target_params = list(self.q_target.parameters())
+
+    @torch.no_grad()
+    def act(self, z_s: torch.Tensor, z_g: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        state = torch.cat([z_s, z_g], dim=-1)
+        return self.policy.deterministic(state) if deterministic else self.policy(state)[0]
+
+    def update(self, batch: Batch) -> SACLosses:
+        """One gradient step of Q, policy and alpha, then Polyak averaging of the target Qs."""
+        state = torch.cat([batch.obs, batch.goal], dim=1)
+        next_state = torch.cat([batch.next_obs, batch.goal], dim=1)
+        alpha = self.log_alpha.exp().detach()
+
+        # Q: y = r + gamma * (min_k Q'_k(s', a') - alpha * log pi(a'|s')), a' ~ pi(.|s'); no terminal states
+        with torch.no_grad():
+            next_action, next_log_prob = self.policy(next_state)
+            target_v = self.q_target(next_state, next_action).min(dim=0).values - alpha * next_log_prob
+            y = batch.reward + self.gamma * target_v
+        q_loss = 0.5 * (self.q(state, batch.action) - y).pow(2).mean(dim=1).sum()
+        self.q_optimizer.zero_grad(set_to_none=True)
+        q_loss.backward()
+        self.q_optimizer.step()
+
+        # policy: E[alpha * log pi(a|s) - min_k Q_k(s, a)], a ~ pi(.|s)
+        action, log_prob = self.policy(state)
+        policy_loss = (alpha * log_prob - self.q(state, action).min(dim=0).values).mean()
+        self.policy_optimizer.zero_grad(set_to_none=True)
+        policy_loss.backward()
+        self.policy_optimizer.step()
+
+        # alpha: drives the policy's entropy towards -|A|
+        alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
+        self.alpha_optimizer.zero_grad(set_to_none=True)
+        alpha_loss.backward()
+        self.alpha_optimizer.step()
+
+        with torch.no_grad():
+            torch._foreach_lerp_(self._q_target_params, self._q_params, self.tau)
+        return SACLosses(q=q_loss.detach(), policy=policy_loss.detach(), alpha=alpha_loss.detach())

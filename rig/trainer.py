@@ -1,0 +1,250 @@
+"""The epoch loop of Algorithm 1: `train(config, callback)` -> `TrainResult`.
+
+Before the first epoch: VAE pretraining on goal images, then warm-up steps by the initial policy.
+Each epoch: counts (auto-tuned from the previous epoch's -beta-ELBO, or fixed), exploration (N_e
+steps), N_theta SAC updates, deterministic evaluation, VAE fine-tuning, re-encoding of every stored
+frame and the held-out -beta-ELBO. The callback sees every epoch; it may raise to stop the run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from rig.autotune import Counts, epoch_counts
+from rig.buffer import LatentReplayBuffer
+from rig.config import TrainConfig
+from rig.envs import make_env
+from rig.sac import SAC
+from rig.vae import IMAGE_SHAPE, ConvVAE, ElboTerms, VAETrainer
+
+
+class NonFiniteLossError(RuntimeError):
+    """A loss became NaN or infinite; the message names the epoch and the loss."""
+
+
+@dataclass(frozen=True)
+class EpochStats:
+    epoch: int
+    env: str
+    """the env this epoch ran in (curricula switch it)"""
+    n_e: int
+    n_b: int
+    n_theta: int
+    neg_elbo: float
+    """held-out -beta-ELBO measured at the end of this epoch (drives the next epoch's counts)"""
+    kl: float
+    recon: float
+    image_distance: float
+    """mean over eval episodes of ||x_T - x_g||_2 over the 6912 values in [0, 1] (the paper's measure)"""
+    latent_distance: float
+    """mean over eval episodes of ||z(x_T) - z_g||_2"""
+    goal_distance: float
+    """mean over eval episodes of the env's final state distance to the goal"""
+    success: float
+    """fraction of eval episodes that ended in success"""
+    env_steps: int
+    """exploration env steps so far (warm-up and evaluation not counted)"""
+    grad_updates: int
+    """SAC gradient updates so far"""
+    buffer_size: int
+    """transitions stored after exploration"""
+    buffer_bytes: int
+    q_loss: float
+    policy_loss: float
+    alpha: float
+    explore_s: float
+    update_s: float
+    eval_s: float
+    vae_s: float
+    wall_s: float
+    """wall time of this epoch"""
+    positions: np.ndarray = field(repr=False, compare=False)
+    """(eval episodes, l + 1, 2): the point's (or end effector's) xy at every eval step"""
+    goal_positions: np.ndarray = field(repr=False, compare=False)
+    """(eval episodes, 2)"""
+
+    def row(self) -> dict:
+        """The scalar fields, one CSV row."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.compare}
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    config: TrainConfig
+    pretrain: ElboTerms
+    """held-out -beta-ELBO of the pretrained VAE on its 10% of goal images"""
+    epochs: tuple[EpochStats, ...]
+
+
+Callback = Callable[[EpochStats], None]
+
+
+def train(config: TrainConfig, callback: Callback | None = None) -> TrainResult:
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    torch.manual_seed(config.seed)
+    buffer_rng, goal_rng, vae_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(config.seed).spawn(3))
+
+    env = make_env(config.env, config.max_path_length)
+    eval_env = make_env(config.env, config.max_path_length)
+    env.reset(seed=config.seed)
+    eval_env.reset(seed=config.seed + 1_000_003)
+    action_dim = int(np.prod(env.action_space.shape))
+
+    vae = ConvVAE(config.latent_dim)
+    vae_trainer = VAETrainer(vae, config.beta, config.vae_lr)
+    pretrain = _pretrain_vae(vae_trainer, _goal_images(env, config.vae_pretrain_images), config, vae_rng)
+    sac = SAC(config.latent_dim, action_dim, config.hidden_sizes, policy_lr=config.policy_lr, q_lr=config.q_lr,
+              alpha_lr=config.alpha_lr, gamma=config.gamma, tau=config.tau)
+    counts = epoch_counts(config, None)
+    buffer = LatentReplayBuffer(counts.n_b, IMAGE_SHAPE[1:] + IMAGE_SHAPE[:1], action_dim, config.latent_dim,
+                                buffer_rng)
+    _explore(env, vae, sac, buffer, config.warmup_steps, goal_rng)
+
+    history: list[EpochStats] = []
+    env_steps = grad_updates = 0
+    neg_elbo: float | None = None
+    for epoch in range(config.epochs):
+        start = time.perf_counter()
+        counts = epoch_counts(config, neg_elbo)
+        buffer.set_capacity(counts.n_b)
+        _explore(env, vae, sac, buffer, counts.n_e, goal_rng)
+        env_steps += counts.n_e
+        explored = time.perf_counter()
+
+        losses = _update_policy(sac, buffer, counts, config, epoch)
+        grad_updates += counts.n_theta
+        updated = time.perf_counter()
+
+        evaluation = _evaluate(eval_env, vae, sac, config.eval_episodes)
+        evaluated = time.perf_counter()
+
+        elbo = _finetune_vae(vae_trainer, buffer, config, epoch)
+        neg_elbo = elbo.neg_elbo
+        done = time.perf_counter()
+
+        stats = EpochStats(
+            epoch=epoch, env=config.env, n_e=counts.n_e, n_b=counts.n_b, n_theta=counts.n_theta,
+            neg_elbo=elbo.neg_elbo, kl=elbo.kl, recon=elbo.recon, **evaluation.summary(),
+            env_steps=env_steps, grad_updates=grad_updates, buffer_size=len(buffer), buffer_bytes=buffer.nbytes,
+            **losses, explore_s=explored - start, update_s=updated - explored, eval_s=evaluated - updated,
+            vae_s=done - evaluated, wall_s=done - start,
+            positions=evaluation.positions, goal_positions=evaluation.goal_positions,
+        )
+        history.append(stats)
+        if callback is not None:
+            callback(stats)
+    return TrainResult(config=config, pretrain=pretrain, epochs=tuple(history))
+
+
+def _goal_images(env: gym.Env, count: int) -> np.ndarray:
+    """Goal images of uniformly sampled goal states: the env renders one at every reset."""
+    return np.stack([env.reset()[1]["goal_image"] for _ in range(count)])
+
+
+def _pretrain_vae(trainer: VAETrainer, images: np.ndarray, config: TrainConfig, rng: np.random.Generator) -> ElboTerms:
+    order = rng.permutation(len(images))
+    n_test = max(1, len(images) // 10)
+    test, train_set = images[order[:n_test]], images[order[n_test:]]
+    size = config.vae_pretrain_batch_size
+    for epoch in range(config.vae_pretrain_epochs):
+        shuffled = train_set[rng.permutation(len(train_set))]
+        for start in range(0, len(shuffled), size):
+            _check_finite(trainer.train_step(shuffled[start:start + size]), f"VAE pretraining epoch {epoch}", "VAE")
+    return trainer.evaluate([test[start:start + size] for start in range(0, len(test), size)])
+
+
+def _explore(env: gym.Env, vae: ConvVAE, sac: SAC, buffer: LatentReplayBuffer, steps: int,
+             rng: np.random.Generator) -> None:
+    """`steps` env steps by the stochastic policy, one prior goal z_g ~ N(0, I) per episode; the
+    last episode is cut short when the steps run out."""
+    vae.eval()
+    while steps > 0:
+        obs, _ = env.reset()
+        goal = rng.standard_normal(vae.latent_dim).astype(np.float32)
+        frames, latents, actions = [obs], [vae.encode_mean(obs[None])[0]], []
+        z_g = torch.from_numpy(goal)[None]
+        truncated = False
+        while not truncated and steps > 0:
+            action = sac.act(torch.from_numpy(latents[-1])[None], z_g)[0].numpy()
+            obs, _, terminated, truncated, _ = env.step(action)
+            frames.append(obs)
+            latents.append(vae.encode_mean(obs[None])[0])
+            actions.append(action)
+            steps -= 1
+        buffer.add_trajectory(np.stack(frames), np.stack(latents), np.stack(actions), goal)
+
+
+def _update_policy(sac: SAC, buffer: LatentReplayBuffer, counts: Counts, config: TrainConfig, epoch: int) -> dict:
+    totals = torch.zeros(3)
+    for _ in range(counts.n_theta):
+        batch = buffer.sample(config.batch_size, config.relabel_rollout, config.relabel_prior, config.reward_scale)
+        losses = sac.update(batch)
+        totals += torch.stack([losses.q, losses.policy, losses.alpha])
+    # NaNs propagate into the sums, so one check per epoch catches any of them.
+    for name, value in zip(("Q", "policy", "alpha"), totals.tolist()):
+        _check_finite(value, f"epoch {epoch}", name)
+    mean_q, mean_policy, _ = (totals / max(1, counts.n_theta)).tolist()
+    return {"q_loss": mean_q, "policy_loss": mean_policy, "alpha": sac.log_alpha.exp().item()}
+
+
+@dataclass(frozen=True)
+class _Evaluation:
+    image_distance: np.ndarray
+    latent_distance: np.ndarray
+    goal_distance: np.ndarray
+    success: np.ndarray
+    positions: np.ndarray
+    goal_positions: np.ndarray
+
+    def summary(self) -> dict:
+        return {name: float(getattr(self, name).mean())
+                for name in ("image_distance", "latent_distance", "goal_distance", "success")}
+
+
+def _evaluate(env: gym.Env, vae: ConvVAE, sac: SAC, episodes: int) -> _Evaluation:
+    """Deterministic policy towards env-sampled goals; metrics at each episode's final step."""
+    vae.eval()
+    metrics: dict[str, list] = {name: [] for name in _Evaluation.__dataclass_fields__}
+    for _ in range(episodes):
+        obs, info = env.reset()
+        goal_image = info["goal_image"]
+        z_g = torch.from_numpy(vae.encode_mean(goal_image[None]))
+        positions = [info["position"]]
+        truncated = False
+        while not truncated:
+            z_s = torch.from_numpy(vae.encode_mean(obs[None]))
+            obs, _, _, truncated, info = env.step(sac.act(z_s, z_g, deterministic=True)[0].numpy())
+            positions.append(info["position"])
+        image_gap = (obs.astype(np.float32) - goal_image.astype(np.float32)) / 255.0
+        metrics["image_distance"].append(np.linalg.norm(image_gap))
+        metrics["latent_distance"].append(np.linalg.norm(vae.encode_mean(obs[None])[0] - z_g[0].numpy()))
+        metrics["goal_distance"].append(info["goal_distance"])
+        metrics["success"].append(float(info["success"]))
+        metrics["positions"].append(np.stack(positions)[:, :2])
+        metrics["goal_positions"].append(np.asarray(info["goal_position"])[:2])
+    return _Evaluation(**{name: np.asarray(values) for name, values in metrics.items()})
+
+
+def _finetune_vae(trainer: VAETrainer, buffer: LatentReplayBuffer, config: TrainConfig, epoch: int) -> ElboTerms:
+    """k batches on the buffer's train half, re-encoding of every frame, -beta-ELBO on the other half."""
+    for _ in range(config.vae_batches):
+        _check_finite(trainer.train_step(buffer.sample_frames(config.vae_batch_size, half=0)), f"epoch {epoch}", "VAE")
+    trainer.vae.eval()
+    buffer.refresh_latents(trainer.vae.encode_mean)
+    elbo = trainer.evaluate([buffer.sample_frames(config.elbo_batch_size, half=1) for _ in range(config.elbo_batches)])
+    _check_finite(elbo.neg_elbo, f"epoch {epoch}", "test -ELBO")
+    return elbo
+
+
+def _check_finite(value: float, where: str, name: str) -> None:
+    if not math.isfinite(value):
+        raise NonFiniteLossError(f"{where}: the {name} loss is {value}; stopping (what was written is kept)")
