@@ -41,11 +41,24 @@ def run() -> list[str]:
         rng = np.random.default_rng(0)
         actions = iter(rng.uniform(-1, 1, (ENV_STEPS, 3)).astype(np.float32))  # one per step
         steps = _rate(ENV_STEPS, lambda: env.step(next(actions)))
+        # The share of env.step spent rendering, timed inside the same steps.
+        render, rendering = env._render_data, [0.0]
+
+        def timed(data):
+            start = time.perf_counter()
+            frame = render(data)
+            rendering[0] += time.perf_counter() - start
+            return frame
+
+        env._render_data = timed
+        start = time.perf_counter()
+        for action in rng.uniform(-1, 1, (ENV_STEPS // 3, 3)):
+            env.step(action)
+        share = rendering[0] / (time.perf_counter() - start)
         env.close()
         lines.append(
-            f"  {task:9s} render {fps:7.0f} frames/s (48x48)  physics {physics:8.0f} steps/s  "
-            f"env {steps:6.0f} steps/s ({FRAME_SKIP} substeps + 1 frame each; "
-            f"rendering {100 * steps / fps:.0f}% of a step)"
+            f"  {task:9s} render {fps:5.0f} frames/s (48x48)  physics {physics:6.0f} steps/s  "
+            f"env {steps:5.0f} steps/s ({FRAME_SKIP} substeps + 1 frame each, {100 * share:.0f}% of it rendering)"
         )
     return lines
 

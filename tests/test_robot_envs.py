@@ -186,7 +186,7 @@ def test_gl_error_names_the_package(monkeypatch):
     monkeypatch.setattr(mujoco_gl, "_late", False)
     monkeypatch.setitem(mujoco_gl._PROBES, "egl", lambda: "libEGL.so.1 not found (Debian package libegl1)")
     monkeypatch.setitem(mujoco_gl._PROBES, "osmesa", lambda: "libOSMesa not found (Debian package libosmesa6)")
-    monkeypatch.setattr(mujoco_gl.sys, "modules", {})
+    monkeypatch.setattr(mujoco_gl, "_mujoco_imported", lambda: False)
     assert mujoco_gl.select() is None
     with pytest.raises(RuntimeError, match="libegl1.*libosmesa6") as error:
         mujoco_gl.require()
@@ -195,3 +195,32 @@ def test_gl_error_names_the_package(monkeypatch):
     monkeypatch.setitem(mujoco_gl._PROBES, "osmesa", lambda: None)
     assert mujoco_gl.select() == "osmesa"
     mujoco_gl.require()
+    # mujoco imported first: too late to choose, and the renderer's error says so.
+    monkeypatch.delenv("MUJOCO_GL")
+    monkeypatch.setattr(mujoco_gl, "_mujoco_imported", lambda: True)
+    assert mujoco_gl.select() is None
+    mujoco_gl.require()
+    assert "MUJOCO_GL=egl" in str(mujoco_gl.render_error(RuntimeError("no context")))
+
+
+def _reset_sum(queue):
+    env = RobotEnv("push")
+    queue.put(int(env.reset(seed=0)[0].sum()))
+    env.close()
+
+
+def test_fork_after_rendering(make):
+    """A process that has rendered can still fork envs (llvmpipe kept single-threaded)."""
+    import multiprocessing
+
+    obs, _ = make("push").reset(seed=0)
+    context = multiprocessing.get_context("fork")
+    queue = context.Queue()
+    child = context.Process(target=_reset_sum, args=(queue,))
+    child.start()
+    try:
+        assert queue.get(timeout=30) == int(obs.sum())
+    finally:
+        child.join(timeout=5)
+        if child.is_alive():
+            child.kill()

@@ -4,6 +4,7 @@ MuJoCo reads `MUJOCO_GL` once, when `mujoco` is first imported, and its default 
 display. When the user has not set it, `select()` probes EGL, then OSMesa, with plain ctypes calls
 (the probe must not import PyOpenGL, which also fixes its platform at first import) and sets the
 first that works. `require()` raises one line naming the Debian package that is missing.
+`select()` also keeps Mesa's software rasteriser single-threaded (LP_NUM_THREADS=0) unless it is set.
 """
 
 from __future__ import annotations
@@ -76,14 +77,21 @@ def _probe_osmesa() -> str | None:
 _PROBES = {"egl": _probe_egl, "osmesa": _probe_osmesa}
 
 
+def _mujoco_imported() -> bool:
+    return "mujoco" in sys.modules
+
+
 def select() -> str | None:
     """Set MUJOCO_GL to the first backend that works unless the user chose one; return it (None: none works)."""
     global _failure, _late
+    # Mesa's llvmpipe renders in the calling thread: as fast at 48x48 as its thread pool (one core,
+    # not all), and a process that has rendered can still fork (forked pool threads hang the child).
+    os.environ.setdefault("LP_NUM_THREADS", "0")
     chosen = os.environ.get("MUJOCO_GL")
     if chosen:
         return chosen
     # Too late to choose once mujoco is imported: it took GLFW, which may still work (a display).
-    _late = "mujoco" in sys.modules
+    _late = _mujoco_imported()
     # PyOpenGL's own platform variable, when set, leaves only that backend usable.
     platform = os.environ.get("PYOPENGL_PLATFORM", "").lower()
     candidates = [platform] if platform in BACKENDS else list(BACKENDS)

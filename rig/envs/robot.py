@@ -165,7 +165,9 @@ class RobotEnv(gym.Env):
         self.n_pucks = len(spec.puck_starts)
         self.hand_low, self.hand_high = _scaled(spec.hand_low, spec.hand_high, workspace_scale)
         self.hand_goal_low, self.hand_goal_high = _scaled(spec.hand_goal_low, spec.hand_goal_high, workspace_scale)
-        self.puck_goal_ranges = [_scaled(lo, hi, workspace_scale) for lo, hi in zip(spec.puck_goal_lows, spec.puck_goal_highs)]
+        self.puck_goal_ranges = [
+            _scaled(lo, hi, workspace_scale) for lo, hi in zip(spec.puck_goal_lows, spec.puck_goal_highs)
+        ]
         # The hand starts at the centre of its box, but on the robot's side (low y) where pucks start in it.
         self.hand_start = (self.hand_low + self.hand_high) / 2
         if self.n_pucks:
@@ -222,7 +224,9 @@ class RobotEnv(gym.Env):
             gaps = np.linalg.norm(points[:, None] - points[None], axis=-1)[np.triu_indices(len(points), 1)]
             if np.all(gaps > self.task.separation):
                 return hand, pucks
-        raise RuntimeError(f"no goal with every pair {self.task.separation} m apart at workspace_scale {self.workspace_scale}")
+        raise RuntimeError(
+            f"no goal with every pair {self.task.separation} m apart at workspace_scale {self.workspace_scale}"
+        )
 
     # Rendering ------------------------------------------------------------------------------------
     def _render_data(self, data) -> np.ndarray:
