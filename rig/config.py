@@ -139,10 +139,11 @@ def _check(ok: bool, message: str) -> None:
         raise ValueError(message)
 
 
-# A profile changes sizes and counts only. `quick` divides every count of the paper by 10 and
-# shrinks the networks, the batches and the VAE's passes so that one trial costs about a core-minute
-# and a 40-trial, 4-worker study of it fits in well under an hour on 2 cores; the point env still
-# learns to reach its goals at that size. `smoke` is a few seconds, for tests.
+# A profile changes sizes and counts only. `quick` divides every count of the paper by 10 (N_e, N_b,
+# N_theta, their bounds, warm-up, pretraining images) and shrinks the networks, batches and VAE passes
+# (the VAE is half of a quick epoch's time), so that one run costs about a core-minute and a 40-trial,
+# 4-worker study fits in well under an hour on 2 cores. At that size the point still learns to reach
+# its goals on nowall (tests/test_learning.py). `smoke` is a few seconds, for tests.
 PROFILES: dict[str, dict] = {
     "paper": {},
     "quick": dict(
@@ -151,8 +152,8 @@ PROFILES: dict[str, dict] = {
         n_min=10, n_max=600, n_b_min=10, n_b_max=30_000,
         warmup_steps=1000,
         eval_episodes=5,
-        vae_pretrain_images=1000, vae_pretrain_epochs=10,
-        vae_batches=50, elbo_batches=10,
+        vae_pretrain_images=1000, vae_pretrain_epochs=25,
+        vae_batches=30, elbo_batches=10,
         hidden_sizes=(128, 128), batch_size=256,
     ),
     "smoke": dict(

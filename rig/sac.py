@@ -39,7 +39,7 @@ class TwinQ(nn.Module):
         sizes = (in_features, *hidden_sizes)
         layers: list[nn.Module] = []
         for a, b in zip(sizes[:-1], sizes[1:]):
-            layers += [EnsembleLinear(2, a, b), nn.ReLU()]
+            layers += [EnsembleLinear(2, a, b), nn.ReLU(inplace=True)]
         layers.append(EnsembleLinear(2, sizes[-1], 1))
         self.net = nn.Sequential(*layers)
 
@@ -52,7 +52,7 @@ def mlp(in_features: int, hidden_sizes: tuple[int, ...], out_features: int) -> n
     sizes = (in_features, *hidden_sizes)
     layers: list[nn.Module] = []
     for a, b in zip(sizes[:-1], sizes[1:]):
-        layers += [nn.Linear(a, b), nn.ReLU()]
+        layers += [nn.Linear(a, b), nn.ReLU(inplace=True)]
     return nn.Sequential(*layers, nn.Linear(sizes[-1], out_features))
 
 
@@ -123,11 +123,14 @@ class SAC:
         q_loss.backward()
         self.q_optimizer.step()
 
-        # policy: E[alpha * log pi(a|s) - min_k Q_k(s, a)], a ~ pi(.|s)
+        # policy: E[alpha * log pi(a|s) - min_k Q_k(s, a)], a ~ pi(.|s). Q's weights need no gradient
+        # here, only its input does: skipping them saves a third of the Q backward pass.
         action, log_prob = self.policy(state)
+        self.q.requires_grad_(False)
         policy_loss = (alpha * log_prob - self.q(state, action).min(dim=0).values).mean()
         self.policy_optimizer.zero_grad(set_to_none=True)
         policy_loss.backward()
+        self.q.requires_grad_(True)
         self.policy_optimizer.step()
 
         # alpha: drives the policy's entropy towards -|A|

@@ -1,0 +1,130 @@
+"""Throughput of the trainer's parts, side by side in one run.
+
+- SAC gradient updates per second (replay sampling included on both sides) against
+  Stable-Baselines3's SAC with the same network sizes, batch size and thread count.
+- Navigation frames per second, one env stepping and batched rendering.
+- VAE training steps per second.
+- The share of one quick-profile epoch's time spent in each phase.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
+
+from benchmarks.robot_render import _rate
+
+
+class _LatentStateEnv:
+    """Only the spaces SB3 builds its networks from: the state is [z_s, z_g]."""
+
+    def __new__(cls, state_dim: int, action_dim: int):
+        import gymnasium as gym
+
+        class Env(gym.Env):
+            observation_space = gym.spaces.Box(-np.inf, np.inf, (state_dim,), np.float32)
+            action_space = gym.spaces.Box(-1, 1, (action_dim,), np.float32)
+
+            def reset(self, *, seed=None, options=None):
+                return np.zeros(state_dim, np.float32), {}
+
+        return Env()
+
+
+def _sac_rates(hidden: tuple[int, ...], batch_size: int, updates: int) -> tuple[float, float]:
+    from stable_baselines3 import SAC as SB3SAC
+    from stable_baselines3.common.logger import configure
+
+    from rig.buffer import LatentReplayBuffer
+    from rig.sac import SAC
+
+    latent, action_dim, transitions = 4, 2, 20_000
+    rng = np.random.default_rng(0)
+
+    buffer = LatentReplayBuffer(transitions, (1, 1, 1), action_dim, latent, rng)
+    for _ in range(transitions // 50):
+        buffer.add_trajectory(np.zeros((51, 1, 1, 1), np.uint8), rng.standard_normal((51, latent), np.float32),
+                              rng.uniform(-1, 1, (50, action_dim)).astype(np.float32),
+                              rng.standard_normal(latent, np.float32))
+    ours = SAC(latent, action_dim, hidden, policy_lr=1e-3, q_lr=1e-3, alpha_lr=1e-3, gamma=0.99, tau=1e-3)
+
+    def our_update():
+        ours.update(buffer.sample(batch_size, 0.2, 0.5))
+
+    theirs = SB3SAC("MlpPolicy", _LatentStateEnv(2 * latent, action_dim), batch_size=batch_size,
+                    buffer_size=transitions, learning_starts=0, policy_kwargs=dict(net_arch=list(hidden)),
+                    device="cpu", seed=0)
+    theirs.set_logger(configure(None, []))
+    for _ in range(transitions):
+        obs = rng.standard_normal((1, 2 * latent)).astype(np.float32)
+        theirs.replay_buffer.add(obs, obs, rng.uniform(-1, 1, (1, action_dim)), np.array([-1.0]),
+                                 np.array([False]), [{}])
+
+    our_update(), theirs.train(gradient_steps=5, batch_size=batch_size)  # warm-up
+    ours_rate = _timed(lambda: [our_update() for _ in range(updates)], updates)
+    theirs_rate = _timed(lambda: theirs.train(gradient_steps=updates, batch_size=batch_size), updates)
+    return ours_rate, theirs_rate
+
+
+def _timed(fn, count: int, repeats: int = 3) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - start)
+    return count / best
+
+
+def _navigation_lines() -> list[str]:
+    from rig.envs import make_env
+    from rig.envs.navigation import render_frames
+
+    env = make_env("multiwall")
+    env.reset(seed=0)
+    actions = iter(np.random.default_rng(0).uniform(-1, 1, (30_000, 2)).astype(np.float32))
+
+    def step():
+        if env.step(next(actions))[3]:
+            env.reset()
+
+    single = _rate(3000, step)
+    rng = np.random.default_rng(0)
+    positions, colors, walls = rng.uniform(-4, 4, (1024, 2)), np.full((1024, 3), 200, np.uint8), rng.random((1024, 4)) < 0.5
+    batched = 1024 * _rate(15, lambda: render_frames(positions, colors, walls))
+    return [f"navigation: {single:7.0f} env steps/s (one env, multiwall), {batched:7.0f} frames/s batched (1024 a call)"]
+
+
+def _vae_line() -> str:
+    from rig.vae import ConvVAE, VAETrainer
+
+    trainer = VAETrainer(ConvVAE(4), beta=5.0, lr=1e-3)
+    frames = np.random.default_rng(0).integers(0, 256, (128, 48, 48, 3), dtype=np.uint8)
+    rate = _rate(30, lambda: trainer.train_step(frames))
+    return f"VAE: {rate:5.1f} training steps/s at batch 128 ({rate * 128:6.0f} images/s)"
+
+
+def _epoch_share_lines() -> list[str]:
+    from rig.config import make_config
+    from rig.trainer import train
+
+    result = train(make_config("quick", epochs=3))
+    phases = ("explore_s", "update_s", "eval_s", "vae_s")
+    totals = {p: sum(getattr(e, p) for e in result.epochs) for p in phases}
+    wall = sum(e.wall_s for e in result.epochs)
+    shares = ", ".join(f"{p[:-2]} {100 * t / wall:4.1f}%" for p, t in totals.items())
+    return [f"quick epoch on nowall: {wall / len(result.epochs):5.2f} s each; {shares}"]
+
+
+def run(threads: int = 1) -> list[str]:
+    torch.set_num_threads(threads)
+    lines = [f"torch {torch.__version__}, {threads} thread(s)"]
+    for label, hidden, batch, updates in (("paper", (400, 300), 1024, 100), ("quick", (128, 128), 256, 300)):
+        ours, theirs = _sac_rates(hidden, batch, updates)
+        lines.append(f"SAC {label:5s} sizes {hidden} batch {batch}: rig {ours:6.1f} updates/s, "
+                     f"SB3 {theirs:6.1f} updates/s, ratio {ours / theirs:4.2f}x (target >= 1.3x)")
+    lines += _navigation_lines()
+    lines.append(_vae_line())
+    lines += _epoch_share_lines()
+    return lines
