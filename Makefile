@@ -4,7 +4,6 @@ PY      := $(VENV)/bin/python
 PROFILE ?= quick
 ENV     ?= nowall
 SEED    ?= 0
-export MUJOCO_GL ?= egl
 
 .PHONY: venv test bench train system-deps clean
 
@@ -30,7 +29,7 @@ test: venv system-deps
 bench: $(VENV)/.bench system-deps
 	$(PY) -m benchmarks
 
-train: venv
+train: venv system-deps
 	$(VENV)/bin/rig-autotune train --env $(ENV) --profile $(PROFILE) --seed $(SEED) --out runs/$(ENV)-$(PROFILE)-s$(SEED)
 
 clean:

@@ -28,7 +28,9 @@ def _add_train(subparsers) -> None:
         "train", help="train one RIG-SAC run and write its folder",
         description="Train RIG-SAC once. Writes OUT/config.json, OUT/epochs.csv (a row per epoch) and "
                     "OUT/trajectories.npz (evaluation positions per epoch, episode and step).")
-    p.add_argument("--env", default="nowall", help="nowall, multiwall, multicolor, or a registered gymnasium id")
+    p.add_argument("--env", default="nowall",
+                   help="nowall, multiwall, multicolor, reach, push, multipush, nav-curriculum, robot-curriculum, "
+                        "or a registered gymnasium id with the goal-image interface (default: nowall)")
     p.add_argument("--mode", choices=("autotune", "fixed"), default="autotune",
                    help="autotune: N_e, N_b, N_theta from xi * (-beta-ELBO); fixed: plain RIG (default: autotune)")
     p.add_argument("--xi", type=float, help="autotune scale xi (> 0; default 1.0)")
@@ -46,7 +48,7 @@ def _add_train(subparsers) -> None:
 
 def _train(args) -> None:
     # Imported here so that `--help` stays instant.
-    from rig.envs import resolve_env_id
+    from rig.envs import env_schedule
     from rig.run_dir import RunWriter
     from rig.trainer import NonFiniteLossError, train
 
@@ -56,7 +58,7 @@ def _train(args) -> None:
     if args.mode == "fixed" and args.xi is not None:
         fail("--xi applies to --mode autotune")
     try:
-        resolve_env_id(args.env)
+        env_schedule(args.env)
         config = make_config(args.profile, env=args.env, mode=args.mode, xi=args.xi, seed=args.seed,
                              epochs=args.epochs, threads=args.threads, **fixed_counts)
         out = args.out or Path("runs") / f"{args.env}-{args.mode}-{args.profile}-s{args.seed}"

@@ -18,7 +18,7 @@ Mode = Literal["autotune", "fixed"]
 class TrainConfig:
     # --- run ---
     env: str = "nowall"
-    """short env name (nowall, multiwall, multicolor, ...) or a registered gymnasium id"""
+    """short env name (nowall, multiwall, multicolor, ...), a curriculum, or a registered gymnasium id"""
     mode: Mode = "autotune"
     """autotune: N_e, N_b, N_theta from xi * (-beta-ELBO); fixed: plain RIG with n_e, n_b, n_theta"""
     seed: int = 0
@@ -31,6 +31,8 @@ class TrainConfig:
     """l: episode length; episodes never terminate early"""
     threads: int = 0
     """torch intra-op threads; 0 leaves torch's default"""
+    curriculum_scale: float = 1.0
+    """multiplies a curriculum's switch epochs (navigation: 50, 100; robot: 100, 200)"""
 
     # --- the three counts and the auto-tune rule (SPEC section 1) ---
     xi: float = 1.0
@@ -120,6 +122,7 @@ class TrainConfig:
         fractions = (self.relabel_rollout, self.relabel_prior)
         _check(all(0 <= f <= 1 for f in fractions) and sum(fractions) <= 1,
                "relabel_rollout and relabel_prior must be in [0, 1] and sum to at most 1")
+        _check(self.curriculum_scale > 0, f"curriculum_scale must be > 0, got {self.curriculum_scale}")
         _check(0 < self.gamma <= 1 and 0 < self.tau <= 1, "gamma and tau must be in (0, 1]")
         _check(len(self.hidden_sizes) >= 1 and min(self.hidden_sizes) >= 1, "hidden_sizes must be positive")
 
@@ -147,7 +150,7 @@ def _check(ok: bool, message: str) -> None:
 PROFILES: dict[str, dict] = {
     "paper": {},
     "quick": dict(
-        epochs=15,
+        epochs=15, curriculum_scale=0.1,
         n_e=300, n_b=30_000, n_theta=300,
         n_min=10, n_max=600, n_b_min=10, n_b_max=30_000,
         warmup_steps=1000,
@@ -157,7 +160,7 @@ PROFILES: dict[str, dict] = {
         hidden_sizes=(128, 128), batch_size=256,
     ),
     "smoke": dict(
-        epochs=3,
+        epochs=3, curriculum_scale=0.02,
         n_e=50, n_b=2_000, n_theta=50,
         n_min=5, n_max=100, n_b_min=50, n_b_max=5_000,
         warmup_steps=100,

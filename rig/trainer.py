@@ -21,7 +21,7 @@ import torch
 from rig.autotune import Counts, epoch_counts
 from rig.buffer import LatentReplayBuffer
 from rig.config import TrainConfig
-from rig.envs import make_env
+from rig.envs import env_schedule, make_env
 from rig.sac import SAC
 from rig.vae import IMAGE_SHAPE, ConvVAE, ElboTerms, VAETrainer
 
@@ -93,10 +93,9 @@ def train(config: TrainConfig, callback: Callback | None = None) -> TrainResult:
     torch.manual_seed(config.seed)
     buffer_rng, goal_rng, vae_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(config.seed).spawn(3))
 
-    env = make_env(config.env, config.max_path_length)
-    eval_env = make_env(config.env, config.max_path_length)
-    env.reset(seed=config.seed)
-    eval_env.reset(seed=config.seed + 1_000_003)
+    schedule = dict(env_schedule(config.env, config.curriculum_scale))
+    env_name = schedule[0]
+    env, eval_env = _make_envs(env_name, config, stage=0)
     action_dim = int(np.prod(env.action_space.shape))
 
     vae = ConvVAE(config.latent_dim)
@@ -114,6 +113,11 @@ def train(config: TrainConfig, callback: Callback | None = None) -> TrainResult:
     neg_elbo: float | None = None
     for epoch in range(config.epochs):
         start = time.perf_counter()
+        if epoch in schedule and schedule[epoch] != env_name:  # a curriculum switch, unannounced
+            env_name = schedule[epoch]
+            env, eval_env = _make_envs(env_name, config, stage=list(schedule).index(epoch))
+            if env.action_space.shape != (action_dim,):
+                raise ValueError(f"curriculum stage {env_name} has actions {env.action_space.shape}, not ({action_dim},)")
         counts = epoch_counts(config, neg_elbo)
         buffer.set_capacity(counts.n_b)
         _explore(env, vae, sac, buffer, counts.n_e, goal_rng)
@@ -132,7 +136,7 @@ def train(config: TrainConfig, callback: Callback | None = None) -> TrainResult:
         done = time.perf_counter()
 
         stats = EpochStats(
-            epoch=epoch, env=config.env, n_e=counts.n_e, n_b=counts.n_b, n_theta=counts.n_theta,
+            epoch=epoch, env=env_name, n_e=counts.n_e, n_b=counts.n_b, n_theta=counts.n_theta,
             neg_elbo=elbo.neg_elbo, kl=elbo.kl, recon=elbo.recon, **evaluation.summary(),
             env_steps=env_steps, grad_updates=grad_updates, buffer_size=len(buffer), buffer_bytes=buffer.nbytes,
             **losses, explore_s=explored - start, update_s=updated - explored, eval_s=evaluated - updated,
@@ -143,6 +147,15 @@ def train(config: TrainConfig, callback: Callback | None = None) -> TrainResult:
         if callback is not None:
             callback(stats)
     return TrainResult(config=config, pretrain=pretrain, epochs=tuple(history))
+
+
+def _make_envs(name: str, config: TrainConfig, stage: int) -> tuple[gym.Env, gym.Env]:
+    """The exploration env and a separately seeded evaluation env, so evaluating never shifts
+    the exploration's random stream."""
+    env, eval_env = (make_env(name, config.max_path_length) for _ in range(2))
+    env.reset(seed=config.seed + 7919 * stage)
+    eval_env.reset(seed=config.seed + 7919 * stage + 1_000_003)
+    return env, eval_env
 
 
 def _goal_images(env: gym.Env, count: int) -> np.ndarray:

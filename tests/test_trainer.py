@@ -109,3 +109,22 @@ def test_bad_input_is_one_line_and_exit_2(args, message, tmp_path):
 def test_help_explains():
     result = run_cli("train", "--help")
     assert result.returncode == 0 and "--xi" in result.stdout and "epochs.csv" in result.stdout
+
+
+def test_nav_curriculum_switches_unannounced(tmp_path):
+    result = run_cli("train", "--env", "nav-curriculum", "--profile", "smoke", "--out", str(tmp_path), "--quiet")
+    assert result.returncode == 0, result.stderr
+    # smoke scales the switch epochs 50 and 100 by 0.02
+    assert [r["env"] for r in read_rows(tmp_path / "epochs.csv")] == ["nowall", "multiwall", "multicolor"]
+
+
+@pytest.mark.parametrize("env,epochs,stages", [("push", 2, ["push", "push"]),
+                                               ("robot-curriculum", 5, ["reach", "reach", "push", "push", "multipush"])])
+def test_robot_training_runs(env, epochs, stages, tmp_path):
+    result = run_cli("train", "--env", env, "--profile", "smoke", "--epochs", str(epochs), "--out", str(tmp_path),
+                     "--quiet")
+    assert result.returncode == 0, result.stderr
+    rows = read_rows(tmp_path / "epochs.csv")
+    assert [r["env"] for r in rows] == stages
+    trajectories = np.load(tmp_path / "trajectories.npz")
+    assert trajectories["positions"].shape == (epochs, 2, 51, 2)  # end-effector xy per eval step

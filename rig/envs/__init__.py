@@ -37,13 +37,30 @@ for _id, _kwargs in _ROBOT_KWARGS.items():
         gym.register(_id, entry_point=_ROBOT, kwargs=_kwargs, max_episode_steps=MAX_PATH_LENGTH)
 
 
+# The agent is not told of a switch: VAE, buffer and policy carry on. Switch epochs are the paper's,
+# multiplied by the config's curriculum_scale. Every stage of a curriculum has the same action space.
+CURRICULA: dict[str, tuple[tuple[int, str], ...]] = {
+    "nav-curriculum": ((0, "nowall"), (50, "multiwall"), (100, "multicolor")),
+    "robot-curriculum": ((0, "reach"), (100, "push"), (200, "multipush")),
+}
+
+
 def resolve_env_id(name: str) -> str:
     """A short name or any registered gymnasium id; raises ValueError naming the choices."""
     if name in ENV_IDS:
         return ENV_IDS[name]
     if name in gym.registry:
         return name
-    raise ValueError(f"unknown env {name!r}; choose one of {', '.join(ENV_IDS)} or a registered gymnasium id")
+    choices = ", ".join([*ENV_IDS, *CURRICULA])
+    raise ValueError(f"unknown env {name!r}; choose one of {choices} or a registered gymnasium id")
+
+
+def env_schedule(name: str, scale: float = 1.0) -> tuple[tuple[int, str], ...]:
+    """(first epoch, env name) of each stage: one stage for a plain env, several for a curriculum."""
+    if name not in CURRICULA:
+        resolve_env_id(name)
+        return ((0, name),)
+    return tuple((round(start * scale), stage) for start, stage in CURRICULA[name])
 
 
 def make_env(name: str, max_path_length: int = MAX_PATH_LENGTH, **kwargs) -> gym.Env:
