@@ -107,14 +107,38 @@ def _vae_line() -> str:
 
 def _epoch_share_lines() -> list[str]:
     from rig.config import make_config
+    from rig.envs.robot import RobotEnv
     from rig.trainer import train
 
-    result = train(make_config("quick", epochs=3))
+    # Time spent inside MuJoCo's renderer, counted by wrapping it for this benchmark only.
+    render_s = [0.0]
+    original = RobotEnv._render_data
+
+    def timed_render(self, data):
+        start = time.perf_counter()
+        frame = original(self, data)
+        render_s[0] += time.perf_counter() - start
+        return frame
+
+    RobotEnv._render_data = timed_render
+    lines = []
     phases = ("explore_s", "update_s", "eval_s", "vae_s")
-    totals = {p: sum(getattr(e, p) for e in result.epochs) for p in phases}
-    wall = sum(e.wall_s for e in result.epochs)
-    shares = ", ".join(f"{p[:-2]} {100 * t / wall:4.1f}%" for p, t in totals.items())
-    return [f"quick epoch on nowall: {wall / len(result.epochs):5.2f} s each; {shares}"]
+    try:
+        for env in ("nowall", "push"):
+            # Render time at each epoch's end: the difference between the first and the last spans
+            # epochs 1 and 2 only, not the warm-up and pretraining renders before epoch 0.
+            marks: list[float] = []
+            epochs = train(make_config("quick", env=env, epochs=3, threads=1),
+                           lambda stats: marks.append(render_s[0])).epochs
+            wall = sum(e.wall_s for e in epochs)
+            shares = ", ".join(f"{p[:-2]} {100 * sum(getattr(e, p) for e in epochs) / wall:4.1f}%" for p in phases)
+            line = f"quick epoch on {env:6s}: {wall / len(epochs):5.2f} s each; {shares}"
+            if env == "push":
+                line += f"; rendering {100 * (marks[-1] - marks[0]) / sum(e.wall_s for e in epochs[1:]):4.1f}%"
+            lines.append(line)
+    finally:
+        RobotEnv._render_data = original
+    return lines
 
 
 def run(threads: int = 1) -> list[str]:
