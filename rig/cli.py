@@ -101,10 +101,158 @@ class _Progress:
         self.bar.close()
 
 
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def _add_storage_args(p, default: str) -> None:
+    p.add_argument("--db", help=f"SQLite database file (default: {default})")
+    p.add_argument("--storage", help="any SQLAlchemy URL instead of --db, e.g. postgresql://user:pw@host/db")
+    p.add_argument("--artifacts", help="folder of the trials' trajectories (default: DB-artifacts next to the "
+                                       "SQLite file, else studies/artifacts)")
+
+
+def _add_worker_args(p) -> None:
+    p.add_argument("--workers", type=_positive, default=4, help="worker processes (default 4)")
+    p.add_argument("--threads", type=_positive,
+                   help="threads per worker (default: cores // workers, at least 1)")
+
+
+def _add_study(subparsers) -> None:
+    p = subparsers.add_parser(
+        "study", help="Optuna TPE over the fixed counts and/or xi (experiment E2)",
+        description="Create the env's TPE studies (<env>-fixed-<profile>, <env>-autotune-<profile>) once and run "
+                    "worker processes on them until each has its budget of COMPLETE trials. Rerunning resumes.")
+    p.add_argument("--env", default="nowall", help="an env with a definition in studies/ (default: nowall)")
+    p.add_argument("--mode", choices=("both", "fixed", "autotune"), default="both",
+                   help="which studies: fixed (N_e, N_b, N_theta), autotune (xi), or both (default)")
+    p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
+    p.add_argument("--trials", type=_positive, help="COMPLETE trials per study (default: the definition's, 40)")
+    p.add_argument("--heartbeat", type=_positive, default=30,
+                   help="seconds between a running trial's heartbeats, for new studies; a trial silent for 3x "
+                        "as long is failed and retried (default 30)")
+    _add_worker_args(p)
+    _add_storage_args(p, "studies/ENV.db")
+    p.set_defaults(run=_study)
+
+
+def _add_worker(subparsers) -> None:
+    p = subparsers.add_parser(
+        "worker", help="join existing studies, e.g. from another machine",
+        description="Run worker processes on studies that `study` or `confirm` created; with --storage "
+                    "postgresql://... workers on many machines share them.")
+    p.add_argument("--study", action="append", required=True, help="study name (repeatable)")
+    _add_worker_args(p)
+    _add_storage_args(p, "none")
+    p.set_defaults(run=_worker)
+
+
+def _add_confirm(subparsers) -> None:
+    p = subparsers.add_parser(
+        "confirm", help="the confirmation runs: best fixed, best xi and the limited baselines, per seed",
+        description="After both TPE studies of ENV and PROFILE reached their budgets: create <env>-confirm-<profile> "
+                    "in the same storage with a run per seed of the Optuna-best fixed counts, the Optuna-best "
+                    "xi and each limited baseline, and run workers on it.")
+    p.add_argument("--env", default="nowall", help="an env with a definition in studies/ (default: nowall)")
+    p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
+    p.add_argument("--seeds", type=_positive, help="runs per method (default: the definition's, 10)")
+    p.add_argument("--heartbeat", type=_positive, default=30, help="as for study (default 30)")
+    _add_worker_args(p)
+    _add_storage_args(p, "studies/ENV.db")
+    p.set_defaults(run=_confirm)
+
+
+def _add_dashboard(subparsers) -> None:
+    p = subparsers.add_parser("dashboard", help="optuna-dashboard on a storage, bound to 127.0.0.1",
+                              description="Serve optuna-dashboard on the storage at http://127.0.0.1:PORT.")
+    p.add_argument("--env", default="nowall", help="whose default database to show (default: nowall)")
+    p.add_argument("--port", type=_positive, default=8080, help="(default 8080)")
+    _add_storage_args(p, "studies/ENV.db")
+    p.set_defaults(run=_dashboard)
+
+
+def _study(args) -> None:
+    from harness.definition import load
+    from harness.prepare import prepare_tpe
+    from harness.storage import resolve
+    from rig.envs import resolve_env_id
+
+    modes = ["fixed", "autotune"] if args.mode == "both" else [args.mode]
+    try:
+        resolve_env_id(args.env)
+        definition = load(args.env)
+        target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=False)
+        names = prepare_tpe(target, definition, modes, args.profile, args.trials or definition.trials, args.heartbeat)
+    except ValueError as error:
+        fail(str(error))
+    _run_workers(target, names, args)
+
+
+def _worker(args) -> None:
+    from harness.plan import StudyPlan
+    from harness.storage import load_study, resolve
+
+    try:
+        target = resolve(None, args.db, args.storage, args.artifacts, must_exist=True)
+        storage = target.open()
+        for name in args.study:
+            StudyPlan.from_study(load_study(storage, name))
+    except ValueError as error:
+        fail(str(error))
+    _run_workers(target, args.study, args)
+
+
+def _confirm(args) -> None:
+    from harness.definition import load
+    from harness.prepare import prepare_confirm
+    from harness.storage import resolve
+    from rig.envs import resolve_env_id
+
+    try:
+        resolve_env_id(args.env)
+        definition = load(args.env)
+        seeds = args.seeds or len(definition.confirm_seeds)
+        if seeds > len(definition.confirm_seeds):
+            raise ValueError(f"--seeds {seeds}: studies/{args.env}.py defines {len(definition.confirm_seeds)} seeds")
+        target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=True)
+        name = prepare_confirm(target, definition, args.profile, seeds, args.heartbeat)
+    except ValueError as error:
+        fail(str(error))
+    _run_workers(target, [name], args)
+
+
+def _run_workers(target, names: list[str], args) -> None:
+    from harness.launch import default_threads, run_workers
+
+    sys.exit(run_workers(target, names, args.workers, args.threads or default_threads(args.workers)))
+
+
+def _dashboard(args) -> None:
+    from harness.launch import serve_dashboard
+    from harness.storage import resolve
+
+    try:
+        target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=True)
+        print(f"optuna-dashboard on {target.shown}: http://127.0.0.1:{args.port}", file=sys.stderr)
+        serve_dashboard(target, args.port)
+    except ValueError as error:
+        fail(str(error))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="rig-autotune", description=__doc__.splitlines()[0])
     subparsers = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _add_train(subparsers)
+    _add_study(subparsers)
+    _add_worker(subparsers)
+    _add_confirm(subparsers)
+    _add_dashboard(subparsers)
     return parser
 
 

@@ -1,0 +1,134 @@
+"""A study's definition (`studies/<env>.py`) and how a profile scales it.
+
+Everything here is in the paper's units; `count_scale` and `epoch_scale` turn the paper's counts
+into a profile's, read from the profile's own values so that no scale is written twice.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+from dataclasses import dataclass
+from typing import Literal
+
+import studies
+from rig.config import TrainConfig, make_config
+
+Mode = Literal["fixed", "autotune"]
+
+TPE_METHODS: dict[Mode, str] = {"fixed": "tpe-fixed", "autotune": "tpe-autotune"}
+"""the method user attribute of the trials of the two TPE studies"""
+OPTUNA_BEST = {"fixed": "optuna-best-fixed", "autotune": "optuna-best-xi"}
+"""the confirmation runs of each TPE study's best trial"""
+
+
+@dataclass(frozen=True)
+class Counts:
+    """Fixed-mode counts in the paper's units."""
+
+    n_e: int
+    """exploration env steps per epoch"""
+    n_b: int
+    """replay-buffer capacity in transitions"""
+    n_theta: int
+    """gradient updates per epoch"""
+
+
+@dataclass(frozen=True)
+class Baseline:
+    """A fixed-mode method of the confirmation runs with hand-picked counts."""
+
+    name: str
+    """the method user attribute of its trials, e.g. 'limited-buffer'"""
+    counts: Counts
+    """its counts in the paper's units"""
+
+
+@dataclass(frozen=True)
+class PaperResult:
+    """The paper's Optuna-best values for an env (Huang et al. 2021, section V), for the report table."""
+
+    xi: float
+    """best auto-tuning scale"""
+    counts: Counts
+    """best fixed counts"""
+
+
+LIMITED_BASELINES = (
+    Baseline("limited-exploration", Counts(n_e=100, n_b=300_000, n_theta=6000)),
+    Baseline("limited-buffer", Counts(n_e=6000, n_b=3000, n_theta=6000)),
+    Baseline("limited-updates", Counts(n_e=6000, n_b=300_000, n_theta=100)),
+)
+
+
+@dataclass(frozen=True)
+class StudyDefinition:
+    """What the harness runs for one env: the searches of experiment E2 and its confirmation runs."""
+
+    env: str
+    """short env name (see rig.envs); the file is studies/<env>.py"""
+    paper: PaperResult | None = None
+    """the paper's Optuna results for this env, or None where the paper has none (report only)"""
+    n_e: tuple[int, int] = (100, 6000)
+    """fixed-mode search range of N_e (log scale, paper units)"""
+    n_b: tuple[int, int] = (3000, 300_000)
+    """fixed-mode search range of N_b (log scale, paper units)"""
+    n_theta: tuple[int, int] = (100, 6000)
+    """fixed-mode search range of N_theta (log scale, paper units)"""
+    xi: tuple[float, float] = (0.1, 2.0)
+    """autotune-mode search range of xi (log scale; xi multiplies -ELBO and is never scaled)"""
+    trials: int = 40
+    """COMPLETE trials per TPE study (the CLI's --trials overrides)"""
+    epochs: int = 50
+    """training epochs in the paper's units (the profile scales them)"""
+    objective_epochs: int = 3
+    """the objective is the mean eval image distance over this many last epochs"""
+    seed: int = 0
+    """TPE trial k trains with seed + k; worker j's sampler is seeded with seed + j"""
+    baselines: tuple[Baseline, ...] = LIMITED_BASELINES
+    """fixed-count methods of the confirmation runs"""
+    confirm_seeds: tuple[int, ...] = tuple(range(1000, 1010))
+    """seeds of the confirmation runs: fresh ones, so that the best values are not confirmed on the
+    very seeds that selected them"""
+
+    def __post_init__(self):
+        for name in ("n_e", "n_b", "n_theta", "xi"):
+            low, high = getattr(self, name)
+            if not 0 < low <= high:
+                raise ValueError(f"studies/{self.env}.py: {name} must be a range 0 < low <= high, got {low, high}")
+        if self.trials < 1 or self.epochs < 1 or self.objective_epochs < 1 or not self.confirm_seeds:
+            raise ValueError(f"studies/{self.env}.py: trials, epochs, objective_epochs and confirm_seeds must be >= 1")
+
+
+def load(env: str) -> StudyDefinition:
+    """`STUDY` of studies/<env>.py; ValueError naming the available ones."""
+    available = sorted(m.name for m in pkgutil.iter_modules(studies.__path__))
+    if env not in available:
+        raise ValueError(f"no study definition for env {env!r} (studies/{env}.py); "
+                         f"defined: {', '.join(available)}")
+    definition = importlib.import_module(f"studies.{env}").STUDY
+    if definition.env != env:
+        raise ValueError(f"studies/{env}.py defines env {definition.env!r}; it must define {env!r}")
+    return definition
+
+
+def count_scale(profile: str) -> float:
+    """The profile's N_e default over the paper's (paper 1, quick 1/10, smoke 1/60)."""
+    return make_config(profile).n_e / TrainConfig().n_e
+
+
+def epoch_scale(profile: str) -> float:
+    """The profile's epochs over the paper's."""
+    return make_config(profile).epochs / TrainConfig().epochs
+
+
+def scaled_counts(counts: Counts, profile: str) -> dict[str, int]:
+    """Paper-unit counts as the profile's config fields; N_b keeps at least one episode."""
+    scale, base = count_scale(profile), make_config(profile)
+    return {"n_e": max(1, round(counts.n_e * scale)),
+            "n_b": max(base.max_path_length, round(counts.n_b * scale)),
+            "n_theta": max(1, round(counts.n_theta * scale))}
+
+
+def scaled_epochs(definition: StudyDefinition, profile: str) -> int:
+    return max(1, round(definition.epochs * epoch_scale(profile)))

@@ -1,0 +1,124 @@
+"""One trial: its config from the plan and the trial's parameters, the trainer, and what it records.
+
+The objective is the mean evaluation image distance over the last `objective_epochs` (3) epochs: with
+few evaluation episodes per epoch (10 in the paper, 5 in quick) the last epoch alone is noisy, and a
+short window still measures where training ended rather than how fast it got there.
+
+Each trial records (user attributes): method, mode, seed, config (the resolved TrainConfig), worker
+(host:pid), series (a list per epochs.csv column, one entry per epoch), cost (totals), and after an
+exception its error; as intermediate values the image distance of every epoch; as an artifact the
+evaluation trajectories (`trajectories.npz`, id in the user attribute trajectories_artifact).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import socket
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import optuna
+from optuna.artifacts import FileSystemArtifactStore, upload_artifact
+
+from harness.definition import TPE_METHODS, Counts, scaled_counts
+from harness.plan import StudyPlan
+from rig.config import TrainConfig, make_config
+from rig.trainer import EpochStats, train
+
+TRAJECTORIES = "trajectories.npz"
+
+
+def trial_config(trial: optuna.Trial, plan: StudyPlan, threads: int) -> TrainConfig:
+    """Planned runs (confirm, retries) carry method, mode, seed and their parameters; a new TPE trial
+    samples its parameters and trains with seed plan.seed + its number."""
+    mode = trial.user_attrs.get("mode", plan.mode)
+    seed = trial.user_attrs.get("seed", plan.seed + trial.number)
+    trial.set_user_attr("method", trial.user_attrs.get("method", TPE_METHODS.get(plan.mode)))
+    trial.set_user_attr("mode", mode)
+    trial.set_user_attr("seed", seed)
+    if mode == "fixed":
+        counts = Counts(n_e=trial.suggest_int("N_e", *plan.n_e, log=True),
+                        n_b=trial.suggest_int("N_b", *plan.n_b, log=True),
+                        n_theta=trial.suggest_int("N_theta", *plan.n_theta, log=True))
+        overrides = scaled_counts(counts, plan.profile)
+    else:
+        overrides = {"xi": trial.suggest_float("xi", *plan.xi, log=True)}
+    return make_config(plan.profile, env=plan.env, mode=mode, seed=seed, epochs=plan.epochs, threads=threads,
+                       **overrides)
+
+
+def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifactStore, threads: int) -> float:
+    config = trial_config(trial, plan, threads)
+    trial.set_user_attr("config", dataclasses.asdict(config))
+    trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
+    recorder = _Recorder(trial)
+    wall, cpu = time.perf_counter(), time.process_time()
+
+    def save():
+        recorder.save(artifacts, wall_s=time.perf_counter() - wall, cpu_s=time.process_time() - cpu)
+
+    try:
+        train(config, recorder)
+    except optuna.TrialPruned:
+        save()
+        raise
+    except Exception as error:  # NaN, out of memory, ...: the epochs done and the reason are kept
+        save()
+        trial.set_user_attr("error", f"{type(error).__name__}: {error}")
+        raise
+    # Not saved on KeyboardInterrupt: the trial is requeued, and its retry must not inherit a partial series.
+    save()
+    return objective(recorder.series()["image_distance"], plan.objective_epochs)
+
+
+def objective(image_distances: list[float], last: int) -> float:
+    return float(np.mean(image_distances[-last:]))
+
+
+class _Recorder:
+    """The trainer callback: intermediate values every epoch, the rest when the trial ends."""
+
+    def __init__(self, trial: optuna.Trial):
+        self.trial = trial
+        self.rows: list[dict] = []
+        self.positions: list[np.ndarray] = []
+        self.goal_positions: list[np.ndarray] = []
+
+    def __call__(self, stats: EpochStats) -> None:
+        self.rows.append({key: _plain(value) for key, value in stats.row().items()})
+        self.positions.append(stats.positions)
+        self.goal_positions.append(stats.goal_positions)
+        self.trial.report(stats.image_distance, stats.epoch)
+        if self.trial.should_prune():
+            raise optuna.TrialPruned(f"pruned after epoch {stats.epoch}")
+
+    def series(self) -> dict[str, list]:
+        return {key: [row[key] for row in self.rows] for key in (self.rows[0] if self.rows else {})}
+
+    def save(self, artifacts: FileSystemArtifactStore, wall_s: float, cpu_s: float) -> None:
+        series = self.series()
+        sizes, nbytes = series.get("buffer_size", [0]), series.get("buffer_bytes", [0])
+        self.trial.set_user_attr("series", series)
+        self.trial.set_user_attr("cost", {
+            "env_steps": series.get("env_steps", [0])[-1],
+            "grad_updates": series.get("grad_updates", [0])[-1],
+            "peak_buffer_transitions": max(sizes), "mean_buffer_transitions": float(np.mean(sizes)),
+            "peak_buffer_bytes": max(nbytes), "mean_buffer_bytes": float(np.mean(nbytes)),
+            "wall_s": wall_s, "cpu_s": cpu_s,
+        })
+        if not self.rows:
+            return
+        with tempfile.TemporaryDirectory() as folder:
+            path = Path(folder) / TRAJECTORIES
+            np.savez_compressed(path, epoch=np.asarray(series["epoch"]), positions=np.stack(self.positions),
+                                goal_positions=np.stack(self.goal_positions))
+            artifact_id = upload_artifact(artifact_store=artifacts, file_path=str(path), study_or_trial=self.trial)
+        self.trial.set_user_attr("trajectories_artifact", artifact_id)
+
+
+def _plain(value):
+    """numpy scalars as Python ones, which the storage's JSON accepts."""
+    return value.item() if isinstance(value, np.generic) else value

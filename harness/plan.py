@@ -1,0 +1,132 @@
+"""A study's plan: what every worker of the study runs, stored with the study itself.
+
+The plan is the study's user attribute `plan`, written once when the study is created. A worker reads
+it from the storage, so a worker on another machine needs the code and the storage URL, nothing else,
+and cannot run a different search space by accident.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Literal
+
+import optuna
+from optuna.trial import TrialState
+
+from harness.definition import Mode, StudyDefinition, scaled_epochs
+
+Kind = Literal["tpe", "confirm"]
+
+PLAN_ATTR = "plan"
+
+
+@dataclass(frozen=True)
+class StudyPlan:
+    """The resolved settings of one study; every field is stored with it."""
+
+    kind: Kind
+    """tpe: TPE samples new trials up to the budget; confirm: only the planned (enqueued) runs"""
+    env: str
+    """short env name"""
+    profile: str
+    """the profile of every trial's config"""
+    mode: Mode | None
+    """tpe: the mode searched; confirm: None (each planned run carries its mode)"""
+    budget: int
+    """tpe: COMPLETE trials wanted; confirm: the number of planned runs"""
+    seed: int
+    """TPE trial k trains with seed + k; the j-th worker to join seeds its sampler with seed + j"""
+    epochs: int
+    """training epochs of every trial (already scaled by the profile)"""
+    objective_epochs: int
+    """the objective is the mean eval image distance over this many last epochs"""
+    n_e: tuple[int, int]
+    """search range of N_e, paper units"""
+    n_b: tuple[int, int]
+    """search range of N_b, paper units"""
+    n_theta: tuple[int, int]
+    """search range of N_theta, paper units"""
+    xi: tuple[float, float]
+    """search range of xi"""
+    heartbeat_s: int
+    """heartbeat interval of running trials; a trial silent for 3x this long is failed and retried"""
+
+    @classmethod
+    def create(cls, definition: StudyDefinition, kind: Kind, mode: Mode | None, profile: str, budget: int,
+               heartbeat_s: int) -> StudyPlan:
+        return cls(kind=kind, env=definition.env, profile=profile, mode=mode, budget=budget, seed=definition.seed,
+                   epochs=scaled_epochs(definition, profile), objective_epochs=definition.objective_epochs,
+                   n_e=definition.n_e, n_b=definition.n_b, n_theta=definition.n_theta, xi=definition.xi,
+                   heartbeat_s=heartbeat_s)
+
+    @property
+    def grace_period_s(self) -> int:
+        return 3 * self.heartbeat_s
+
+    def to_attr(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_study(cls, study: optuna.Study) -> StudyPlan:
+        if PLAN_ATTR not in study.user_attrs:
+            raise ValueError(f"study {study.study_name} was not created by rig-autotune (it has no plan)")
+        values = dict(study.user_attrs[PLAN_ATTR])
+        for name in ("n_e", "n_b", "n_theta", "xi"):  # the storage gives JSON lists back
+            values[name] = tuple(values[name])
+        return cls(**values)
+
+    def differences(self, other: StudyPlan) -> list[str]:
+        """The fields other than the budget and the heartbeat in which `other` differs."""
+        return [f"{f.name}: stored {getattr(self, f.name)}, now {getattr(other, f.name)}"
+                for f in dataclasses.fields(self) if f.name not in ("budget", "heartbeat_s")
+                and getattr(self, f.name) != getattr(other, f.name)]
+
+
+def study_name(env: str, mode_or_confirm: str, profile: str) -> str:
+    """`<env>-fixed-<profile>`, `<env>-autotune-<profile>` and `<env>-confirm-<profile>`."""
+    return f"{env}-{mode_or_confirm}-{profile}"
+
+
+@dataclass(frozen=True)
+class Tally:
+    """A study's trials by state; `finished` and `has_room` apply the plan's budget rule."""
+
+    complete: int
+    """COMPLETE trials"""
+    running: int
+    """RUNNING trials (a dead worker's included until the heartbeat fails them)"""
+    waiting: int
+    """WAITING trials: planned runs and retries"""
+    errors: int
+    """FAIL trials whose objective raised (NaN, out of memory); not retried"""
+    failed: int
+    """all FAIL trials (stale heartbeats and interrupts too)"""
+    best: float | None
+    """the best COMPLETE value"""
+
+    @classmethod
+    def of(cls, trials: list[optuna.trial.FrozenTrial]) -> Tally:
+        def count(state):
+            return sum(t.state == state for t in trials)
+
+        values = [t.value for t in trials if t.state == TrialState.COMPLETE]
+        return cls(complete=count(TrialState.COMPLETE), running=count(TrialState.RUNNING),
+                   waiting=count(TrialState.WAITING), failed=count(TrialState.FAIL),
+                   errors=sum(t.state == TrialState.FAIL and "error" in t.user_attrs for t in trials),
+                   best=min(values) if values else None)
+
+    def done(self, plan: StudyPlan) -> int:
+        """Trials that count towards the budget."""
+        return self.complete if plan.kind == "tpe" else self.complete + self.errors
+
+    def has_room(self, plan: StudyPlan) -> bool:
+        if plan.kind == "confirm":
+            return self.waiting > 0
+        # Every trial failing by an exception means the settings are broken; stop rather than loop.
+        return self.complete + self.running < plan.budget and self.errors < plan.budget
+
+    def finished(self, plan: StudyPlan) -> bool:
+        if plan.kind == "confirm":
+            return self.waiting == 0 and self.running == 0
+        return self.complete >= plan.budget or self.errors >= plan.budget

@@ -1,0 +1,104 @@
+"""Creates (or finds) the studies before any worker starts: the two TPE studies, and the confirmation
+study with its planned runs. Reruns find what exists and add only what is missing.
+
+Confirmation runs are enqueued trials (`enqueue_trial`): their parameters are fixed, their user
+attributes say method, mode and seed, and the workers take them as WAITING trials; TPE never samples
+in a confirmation study.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import optuna
+from optuna.trial import TrialState
+
+from harness.definition import OPTUNA_BEST, Counts, Mode, StudyDefinition
+from harness.plan import PLAN_ATTR, StudyPlan, Tally, study_name
+from harness.storage import StorageTarget, load_study
+
+
+def prepare_tpe(target: StorageTarget, definition: StudyDefinition, modes: list[Mode], profile: str,
+                budget: int, heartbeat_s: int) -> list[str]:
+    """The TPE studies' names; each is created once, with its plan. A rerun may change only the budget."""
+    plans = {study_name(definition.env, mode, profile): StudyPlan.create(definition, "tpe", mode, profile, budget,
+                                                                           heartbeat_s) for mode in modes}
+    storage = target.open()
+    with target.lock().held():
+        stored = {name: _stored_plan(storage, name, plan) for name, plan in plans.items()}
+        for name, plan in plans.items():
+            if stored[name] is None:
+                study = optuna.create_study(study_name=name, storage=storage, direction="minimize")
+                study.set_user_attr(PLAN_ATTR, plan.to_attr())
+            elif stored[name].budget != budget:  # --trials extends (or ends) a study
+                load_study(storage, name).set_user_attr(PLAN_ATTR, dataclasses.replace(stored[name],
+                                                                                       budget=budget).to_attr())
+    return list(plans)
+
+
+def prepare_confirm(target: StorageTarget, definition: StudyDefinition, profile: str, seeds: int,
+                    heartbeat_s: int) -> str:
+    """The confirmation study's name, with every planned run enqueued: for each seed, the best values of
+    both TPE studies and each limited baseline. The TPE studies must have reached their budgets."""
+    storage = target.open()
+    best = {mode: _best_params(storage, study_name(definition.env, mode, profile), definition, profile)
+            for mode in ("fixed", "autotune")}
+    methods = [(OPTUNA_BEST["fixed"], "fixed", best["fixed"]), (OPTUNA_BEST["autotune"], "autotune", best["autotune"])]
+    methods += [(b.name, "fixed", _params(b.counts)) for b in definition.baselines]
+    runs = [{"method": method, "mode": mode, "seed": seed, "params": params}
+            for seed in definition.confirm_seeds[:seeds] for method, mode, params in methods]
+    name = study_name(definition.env, "confirm", profile)
+    plan = StudyPlan.create(definition, "confirm", None, profile, len(runs), heartbeat_s)
+    with target.lock().held():
+        stored = _stored_plan(storage, name, plan)
+        if stored is None:
+            study = optuna.create_study(study_name=name, storage=storage, direction="minimize")
+            study.set_user_attr(PLAN_ATTR, plan.to_attr())
+        else:
+            study = load_study(storage, name)
+        present = {(t.user_attrs["method"], t.user_attrs["seed"]): t for t in study.get_trials(deepcopy=False)
+                   if _counts_as_planned(t)}
+        for run in runs:
+            trial = present.get((run["method"], run["seed"]))
+            if trial is None:
+                study.enqueue_trial(run["params"], user_attrs={k: run[k] for k in ("method", "mode", "seed")})
+            elif trial.params != run["params"]:
+                raise ValueError(f"study {name} already ran {run['method']} with {trial.params}, but the best is now "
+                                 f"{run['params']}; use another --db to confirm the new values")
+        if stored is not None and stored.budget < len(runs):  # --seeds adds runs
+            study.set_user_attr(PLAN_ATTR, dataclasses.replace(stored, budget=len(runs)).to_attr())
+    return name
+
+
+def _stored_plan(storage, name: str, plan: StudyPlan) -> StudyPlan | None:
+    """The plan stored with study `name` (None if there is no such study); ValueError if it runs
+    something other than `plan` would."""
+    if name not in optuna.get_all_study_names(storage):
+        return None
+    stored = StudyPlan.from_study(load_study(storage, name))
+    differences = stored.differences(plan)
+    if differences:
+        raise ValueError(f"study {name} was created with other settings ({'; '.join(differences)}); "
+                         f"restore them or use another --db")
+    return stored
+
+
+def _best_params(storage, name: str, definition: StudyDefinition, profile: str) -> dict:
+    if name not in optuna.get_all_study_names(storage):
+        raise ValueError(f"no study {name} yet; run `rig-autotune study --env {definition.env} --profile {profile}` first")
+    study = load_study(storage, name)
+    plan, tally = StudyPlan.from_study(study), Tally.of(study.get_trials(deepcopy=False))
+    if tally.complete < plan.budget:
+        raise ValueError(f"study {name} has {tally.complete}/{plan.budget} COMPLETE trials; finish it first "
+                         f"(rerun `rig-autotune study --env {definition.env} --profile {profile}`)")
+    return study.best_trial.params
+
+
+def _params(counts: Counts) -> dict:
+    return {"N_e": counts.n_e, "N_b": counts.n_b, "N_theta": counts.n_theta}
+
+
+def _counts_as_planned(trial: optuna.trial.FrozenTrial) -> bool:
+    """A run exists while it waits, runs, or has ended; a FAIL without an error was a dead worker's or
+    an interrupted trial, whose retry is the run (or, retries spent, it is planned anew)."""
+    return trial.state != TrialState.FAIL or "error" in trial.user_attrs

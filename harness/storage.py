@@ -1,0 +1,187 @@
+"""Where the studies live: SQLite at `studies/<env>.db` by default, or a PostgreSQL URL for workers on
+many machines; and the lock under which a worker decides whether to start a trial.
+
+Every check here runs before anything is created, so bad input leaves what is stored as it was.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import hashlib
+import sqlite3
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import optuna
+import sqlalchemy
+from optuna.artifacts import FileSystemArtifactStore
+from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
+
+import studies
+
+STUDIES_DIR = Path(studies.__file__).parent
+SQLITE_TIMEOUT_S = 60
+"""how long a SQLite writer waits for another one (the busy timeout); a storage write takes milliseconds"""
+MAX_RETRIES = 3
+"""a trial whose worker died is retried this often, then given up (and TPE samples a new one)"""
+_SQLITE_HEADER = b"SQLite format 3\x00"
+_LOCK_KEY = int.from_bytes(hashlib.sha256(b"rig-autotune claim").digest()[:8], "big", signed=True)
+
+optuna.logging.set_verbosity(optuna.logging.WARNING)  # the progress lines and the workers' lines say it once
+
+
+@sqlalchemy.event.listens_for(sqlalchemy.engine.Engine, "connect")
+def _sqlite_wal(dbapi_connection, _record) -> None:
+    # WAL: readers (the dashboard, the reports) never block a writer and a writer never blocks them.
+    if isinstance(dbapi_connection, sqlite3.Connection):
+        dbapi_connection.execute("PRAGMA journal_mode=WAL")
+
+
+@dataclass(frozen=True)
+class StorageTarget:
+    """A validated storage and the artifact folder that goes with it."""
+
+    url: str
+    """SQLAlchemy URL"""
+    sqlite_path: Path | None
+    """the database file when the URL is SQLite, else None"""
+    artifacts: Path
+    """folder of the FileSystemArtifactStore that holds the trials' evaluation trajectories"""
+
+    @property
+    def shown(self) -> str:
+        """The URL with any password hidden, for messages."""
+        return sqlalchemy.engine.make_url(self.url).render_as_string(hide_password=True)
+
+    def open(self, heartbeat_s: int | None = None, grace_period_s: int | None = None) -> RDBStorage:
+        """The Optuna storage; with a heartbeat for a worker, whose dead trials are then failed and retried."""
+        if self.sqlite_path is not None:
+            engine_kwargs = {"connect_args": {"timeout": SQLITE_TIMEOUT_S}}
+        else:
+            engine_kwargs = {"pool_pre_ping": True}  # a server restart costs a reconnect, not a worker
+        heartbeat = {}
+        if heartbeat_s is not None:
+            heartbeat = dict(heartbeat_interval=heartbeat_s, grace_period=grace_period_s,
+                             heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=MAX_RETRIES))
+        try:
+            return RDBStorage(self.url, engine_kwargs=engine_kwargs, **heartbeat)
+        except Exception as error:  # e.g. a schema written by another Optuna version
+            raise ValueError(f"cannot open storage {self.shown}: {_first_line(error)}") from None
+
+    def artifact_store(self) -> FileSystemArtifactStore:
+        self.artifacts.mkdir(parents=True, exist_ok=True)
+        return FileSystemArtifactStore(str(self.artifacts))
+
+    def lock(self) -> ClaimLock:
+        return ClaimLock(self)
+
+
+class ClaimLock:
+    """Serialises the workers' "count the trials, then start one" step, so that the budget is never
+    exceeded; held for milliseconds. SQLite (one machine): an flock on `<db>-lock` (never on the
+    database file itself: closing any descriptor of it drops SQLite's own POSIX locks).
+    PostgreSQL (many machines): a session advisory lock, released by the server if the worker dies."""
+
+    def __init__(self, target: StorageTarget):
+        self._path = None if target.sqlite_path is None else Path(f"{target.sqlite_path}-lock")
+        self._engine = None if self._path else sqlalchemy.create_engine(target.url, pool_size=1, pool_pre_ping=True)
+
+    @contextmanager
+    def held(self) -> Iterator[None]:
+        if self._path is not None:
+            with self._path.open("a") as handle:
+                fcntl.flock(handle, fcntl.LOCK_EX)
+                yield
+            return
+        with self._engine.connect() as connection:
+            connection.execute(sqlalchemy.text("SELECT pg_advisory_lock(:key)"), {"key": _LOCK_KEY})
+            try:
+                yield
+            finally:
+                connection.execute(sqlalchemy.text("SELECT pg_advisory_unlock(:key)"), {"key": _LOCK_KEY})
+
+
+def resolve(env: str | None, db: str | None, url: str | None, artifacts: str | None,
+            must_exist: bool) -> StorageTarget:
+    """The storage named by --db or --storage (default studies/<env>.db), validated; ValueError with one
+    clear line otherwise. `must_exist`: the storage must already hold studies (worker, confirm, dashboard)."""
+    if db and url:
+        raise ValueError("give --db or --storage, not both")
+    if url:
+        try:
+            parsed = sqlalchemy.engine.make_url(url)
+        except sqlalchemy.exc.ArgumentError:
+            raise ValueError(f"--storage {url!r} is not a SQLAlchemy URL (e.g. postgresql://user:pw@host/db)") from None
+        if parsed.get_backend_name() == "sqlite":
+            if not parsed.database or parsed.database == ":memory:":
+                raise ValueError("--storage: a SQLite URL needs a file (sqlite:///path/to.db)")
+            db = parsed.database
+        elif parsed.get_backend_name() == "postgresql":
+            _check_connects(parsed)
+            return StorageTarget(url=url, sqlite_path=None,
+                                 artifacts=Path(artifacts) if artifacts else STUDIES_DIR / "artifacts")
+        else:
+            raise ValueError(f"--storage: {parsed.get_backend_name()} is not supported; use SQLite or PostgreSQL")
+    if db is None:
+        if env is None:
+            raise ValueError("give --db or --storage")
+        db = STUDIES_DIR / f"{env}.db"
+    path = Path(db).resolve()
+    _check_sqlite(path, must_exist)
+    return StorageTarget(url=f"sqlite:///{path}", sqlite_path=path,
+                         artifacts=Path(artifacts) if artifacts else Path(f"{path}-artifacts"))
+
+
+def _check_sqlite(path: Path, must_exist: bool) -> None:
+    if path.is_dir():
+        raise ValueError(f"database {str(path)!r} is a directory, not a file")
+    if not path.exists():
+        if must_exist:
+            raise ValueError(f"database {str(path)!r} does not exist; run `rig-autotune study` first")
+        if not path.parent.is_dir():
+            raise ValueError(f"cannot create database {str(path)!r}: folder {str(path.parent)!r} does not exist")
+        return
+    try:
+        with path.open("rb") as handle:
+            header = handle.read(len(_SQLITE_HEADER))
+    except OSError as error:
+        raise ValueError(f"cannot read database {str(path)!r}: {error.strerror}") from None
+    if header != _SQLITE_HEADER:
+        if header or must_exist:
+            raise ValueError(f"{str(path)!r} is not a SQLite database")
+        return  # an empty file: SQLite makes it a database
+    try:
+        with sqlite3.connect(f"{path.as_uri()}?mode=ro", uri=True) as connection:
+            tables = {row[0] for row in connection.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+    except sqlite3.Error as error:
+        raise ValueError(f"cannot read database {str(path)!r}: {error}") from None
+    if tables and not {"studies", "trials", "alembic_version"} <= tables:
+        raise ValueError(f"{str(path)!r} is a SQLite database but not an Optuna storage")
+
+
+def _check_connects(url: sqlalchemy.engine.URL) -> None:
+    shown = url.render_as_string(hide_password=True)
+    try:
+        engine = sqlalchemy.create_engine(url, connect_args={"connect_timeout": 10}, poolclass=sqlalchemy.pool.NullPool)
+        with engine.connect():
+            pass
+    except ModuleNotFoundError as error:
+        raise ValueError(f"cannot use storage {shown}: {error} (pip install psycopg2-binary)") from None
+    except sqlalchemy.exc.SQLAlchemyError as error:
+        raise ValueError(f"cannot connect to storage {shown}: {_first_line(getattr(error, 'orig', error))}") from None
+
+
+def _first_line(error: BaseException) -> str:
+    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+    return lines[0] if lines else type(error).__name__
+
+
+def load_study(storage: RDBStorage, name: str, sampler: optuna.samplers.BaseSampler | None = None) -> optuna.Study:
+    """An existing study; ValueError naming the studies there are otherwise."""
+    names = optuna.get_all_study_names(storage)
+    if name not in names:
+        raise ValueError(f"no study {name!r} in this storage; it holds: {', '.join(names) or 'none'}")
+    # No pruning: the studies compare methods at equal budgets (the trial callback still honours a pruner).
+    return optuna.load_study(study_name=name, storage=storage, sampler=sampler, pruner=optuna.pruners.NopPruner())
