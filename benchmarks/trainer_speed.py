@@ -33,7 +33,7 @@ class _LatentStateEnv:
         return Env()
 
 
-def _sac_rates(hidden: tuple[int, ...], batch_size: int, updates: int) -> tuple[float, float]:
+def _sac_rates(hidden: tuple[int, ...], batch_size: int, updates: int, bf16: bool = False) -> tuple[float, float]:
     from stable_baselines3 import SAC as SB3SAC
     from stable_baselines3.common.logger import configure
 
@@ -48,7 +48,7 @@ def _sac_rates(hidden: tuple[int, ...], batch_size: int, updates: int) -> tuple[
         buffer.add_trajectory(np.zeros((51, 1, 1, 1), np.uint8), rng.standard_normal((51, latent), np.float32),
                               rng.uniform(-1, 1, (50, action_dim)).astype(np.float32),
                               rng.standard_normal(latent, np.float32))
-    ours = SAC(latent, action_dim, hidden, policy_lr=1e-3, q_lr=1e-3, alpha_lr=1e-3, gamma=0.99, tau=1e-3)
+    ours = SAC(latent, action_dim, hidden, policy_lr=1e-3, q_lr=1e-3, alpha_lr=1e-3, gamma=0.99, tau=1e-3, bf16=bf16)
 
     def our_update():
         ours.update(buffer.sample(batch_size, 0.2, 0.5))
@@ -145,9 +145,11 @@ def run(threads: int = 1) -> list[str]:
     torch.set_num_threads(threads)
     lines = [f"torch {torch.__version__}, {threads} thread(s)"]
     for label, hidden, batch, updates in (("paper", (400, 300), 1024, 100), ("quick", (128, 128), 256, 300)):
-        ours, theirs = _sac_rates(hidden, batch, updates)
-        lines.append(f"SAC {label:5s} sizes {hidden} batch {batch}: rig {ours:6.1f} updates/s, "
-                     f"SB3 {theirs:6.1f} updates/s, ratio {ours / theirs:4.2f}x (target >= 1.3x)")
+        for bf16 in (False, True):
+            ours, theirs = _sac_rates(hidden, batch, updates, bf16)
+            lines.append(f"SAC {label:5s} sizes {hidden} batch {batch}, rig {'bfloat16' if bf16 else 'float32 '}: "
+                         f"rig {ours:6.1f} updates/s, SB3 (float32) {theirs:6.1f} updates/s, "
+                         f"ratio {ours / theirs:4.2f}x (target >= 1.3x)")
     lines += _navigation_lines()
     lines.append(_vae_line())
     lines += _epoch_share_lines()

@@ -41,6 +41,8 @@ def _add_train(subparsers) -> None:
     p.add_argument("--epochs", type=int, help="override the profile's epoch count")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1; 0: torch's default)")
+    p.add_argument("--bf16", action="store_true",
+                   help="SAC's matrix products in bfloat16: several times faster at the paper's sizes on CPUs with AMX")
     p.add_argument("--out", type=Path, help="run folder (default: runs/ENV-MODE-PROFILE-sSEED)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=_train)
@@ -60,7 +62,7 @@ def _train(args) -> None:
     try:
         env_schedule(args.env)
         config = make_config(args.profile, env=args.env, mode=args.mode, xi=args.xi, seed=args.seed,
-                             epochs=args.epochs, threads=args.threads, **fixed_counts)
+                             epochs=args.epochs, threads=args.threads, sac_bf16=args.bf16 or None, **fixed_counts)
         out = args.out or Path("runs") / f"{args.env}-{args.mode}-{args.profile}-s{args.seed}"
         writer = RunWriter(out, config)
     except ValueError as error:

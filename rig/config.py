@@ -97,6 +97,8 @@ class TrainConfig:
     """Polyak rate of the target Q-networks, every update"""
     reward_scale: float = 1.0
     """multiplies r = -||z(s') - z_g||"""
+    sac_bf16: bool = False
+    """SAC's matrix products in bfloat16 (several times faster on CPUs with AMX; float32 weights)"""
 
     # --- goal relabelling (SPEC section 3) ---
     relabel_rollout: float = 0.2

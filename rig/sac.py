@@ -45,7 +45,7 @@ class TwinQ(nn.Module):
 
     def forward(self, state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         x = torch.cat([state, action], dim=1)
-        return self.net(x.expand(2, *x.shape)).squeeze(-1)
+        return self.net(x.expand(2, *x.shape)).squeeze(-1).float()  # float32 even under bfloat16 autocast
 
 
 def mlp(in_features: int, hidden_sizes: tuple[int, ...], out_features: int) -> nn.Sequential:
@@ -63,7 +63,7 @@ class TanhGaussianPolicy(nn.Module):
 
     def forward(self, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """a ~ tanh(N(mu, sigma)) with its log-probability (change of variables through tanh)."""
-        mean, log_std = self.net(state).chunk(2, dim=-1)
+        mean, log_std = self.net(state).float().chunk(2, dim=-1)  # the maths below stays in float32
         std = log_std.clamp(LOG_STD_MIN, LOG_STD_MAX).exp()
         u = mean + std * torch.randn_like(mean)
         a = torch.tanh(u)
@@ -74,7 +74,7 @@ class TanhGaussianPolicy(nn.Module):
 
     def deterministic(self, state: torch.Tensor) -> torch.Tensor:
         """tanh(mean), for evaluation."""
-        return torch.tanh(self.net(state).chunk(2, dim=-1)[0])
+        return torch.tanh(self.net(state).float().chunk(2, dim=-1)[0])
 
 
 @dataclass(frozen=True)
@@ -86,7 +86,7 @@ class SACLosses:
 
 class SAC:
     def __init__(self, latent_dim: int, action_dim: int, hidden_sizes: tuple[int, ...], *, policy_lr: float,
-                 q_lr: float, alpha_lr: float, gamma: float, tau: float):
+                 q_lr: float, alpha_lr: float, gamma: float, tau: float, bf16: bool = False):
         state_dim = 2 * latent_dim  # [z_s, z_g]
         self.policy = TanhGaussianPolicy(state_dim, action_dim, hidden_sizes)
         self.q = TwinQ(state_dim + action_dim, hidden_sizes)
@@ -95,20 +95,30 @@ class SAC:
         self.q_target.requires_grad_(False)
         self.log_alpha = torch.zeros(1, requires_grad=True)
         self.target_entropy = -float(action_dim)
-        self.gamma, self.tau = gamma, tau
-        self.policy_optimizer = torch.optim.Adam(self.policy.parameters(), lr=policy_lr, foreach=True)
-        self.q_optimizer = torch.optim.Adam(self.q.parameters(), lr=q_lr, foreach=True)
-        self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=alpha_lr)
+        self.gamma, self.tau, self.bf16 = gamma, tau, bf16
+        self.policy_optimizer = torch.optim.Adam(self.policy.parameters(), lr=policy_lr, fused=True)
+        self.q_optimizer = torch.optim.Adam(self.q.parameters(), lr=q_lr, fused=True)
+        self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=alpha_lr, fused=True)
         self._q_params = list(self.q.parameters())
         self._q_target_params = list(self.q_target.parameters())
+
+    def _precision(self):
+        """bfloat16 matrix products (weights, gradients and Adam stay float32): several times faster
+        on CPUs with AMX or AVX-512 BF16, at bfloat16's 3 significant digits inside the networks."""
+        return torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16)
 
     @torch.no_grad()
     def act(self, z_s: torch.Tensor, z_g: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
         state = torch.cat([z_s, z_g], dim=-1)
-        return self.policy.deterministic(state) if deterministic else self.policy(state)[0]
+        with self._precision():
+            return self.policy.deterministic(state) if deterministic else self.policy(state)[0]
 
     def update(self, batch: Batch) -> SACLosses:
         """One gradient step of Q, policy and alpha, then Polyak averaging of the target Qs."""
+        with self._precision():
+            return self._update(batch)
+
+    def _update(self, batch: Batch) -> SACLosses:
         state = torch.cat([batch.obs, batch.goal], dim=1)
         next_state = torch.cat([batch.next_obs, batch.goal], dim=1)
         alpha = self.log_alpha.exp().detach()

@@ -102,7 +102,7 @@ def train(config: TrainConfig, callback: Callback | None = None) -> TrainResult:
     vae_trainer = VAETrainer(vae, config.beta, config.vae_lr)
     pretrain = _pretrain_vae(vae_trainer, _goal_images(env, config.vae_pretrain_images), config, vae_rng)
     sac = SAC(config.latent_dim, action_dim, config.hidden_sizes, policy_lr=config.policy_lr, q_lr=config.q_lr,
-              alpha_lr=config.alpha_lr, gamma=config.gamma, tau=config.tau)
+              alpha_lr=config.alpha_lr, gamma=config.gamma, tau=config.tau, bf16=config.sac_bf16)
     counts = epoch_counts(config, None)
     buffer = LatentReplayBuffer(counts.n_b, IMAGE_SHAPE[1:] + IMAGE_SHAPE[:1], action_dim, config.latent_dim,
                                 buffer_rng)

@@ -99,7 +99,7 @@ class VAETrainer:
 
     def __init__(self, vae: ConvVAE, beta: float, lr: float):
         self.vae, self.beta = vae, beta
-        self.optimizer = torch.optim.Adam(vae.parameters(), lr=lr)
+        self.optimizer = torch.optim.Adam(vae.parameters(), lr=lr, fused=True)
 
     def train_step(self, frames: np.ndarray) -> float:
         self.vae.train()

@@ -73,3 +73,15 @@ def test_alpha_moves_towards_target_entropy():
         sac.update(make_batch())
     # the initial policy's entropy is above -|A|, so alpha must fall
     assert sac.log_alpha.exp().item() < 1.0 and math.isfinite(sac.log_alpha.item())
+
+
+def test_bfloat16_matches_float32_closely():
+    batch = make_batch()
+    losses = []
+    for bf16 in (False, True):
+        sac = make_sac(bf16=bf16)
+        torch.manual_seed(3)
+        losses.append(sac.update(batch))
+        assert sac.act(batch.obs, batch.goal).dtype == torch.float32
+    torch.testing.assert_close(losses[1].q, losses[0].q, rtol=0.05, atol=0.0)
+    torch.testing.assert_close(losses[1].policy, losses[0].policy, rtol=0.05, atol=0.0)
