@@ -95,7 +95,7 @@ class SAC:
         self.q_target.requires_grad_(False)
         self.log_alpha = torch.zeros(1, requires_grad=True)
         self.target_entropy = -float(action_dim)
-        self.gamma, self.tau, self.bf16 = gamma, tau, bf16
+        self.gamma, self.tau, self.bf16 = gamma, tau, bool(bf16)
         self.policy_optimizer = torch.optim.Adam(self.policy.parameters(), lr=policy_lr, fused=True)
         self.q_optimizer = torch.optim.Adam(self.q.parameters(), lr=q_lr, fused=True)
         self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=alpha_lr, fused=True)
