@@ -1,0 +1,323 @@
+"""`python -m reports`: every figure and table from the study DBs, into figures/ and REPORT.md.
+
+A figure is a gatherer (reports.gather) and a drawer (reports.draw); a figure whose data is missing
+becomes a note in REPORT.md saying what is missing and which command makes it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Callable
+
+import matplotlib.pyplot as plt
+import optuna
+
+from harness.definition import LIMITED_BASELINES, count_scale
+from harness.storage import STUDIES_DIR
+from reports.catalog import Catalog, open_catalog
+from reports.draw import draw_bands, draw_coverage, draw_history, draw_importances
+from reports.gather import (BandFigure, CoverageFigure, MissingData, SelectedTable, Source, TotalsTable, coverage_envs,
+                            gather_comparison, gather_counts, gather_coverage, gather_curriculum, gather_elbo_classes,
+                            gather_elbo_robot, gather_selected, gather_totals, gather_tpe_studies)
+from reports.style import label
+from rig.config import PROFILES
+from rig.envs import CURRICULA
+
+REPORTS_DIR = Path(__file__).parent
+FORMATS = ("png", "pdf")
+
+
+@dataclass(frozen=True)
+class Section:
+    """A part of REPORT.md and the files it links to (relative to the output folder)."""
+
+    title: str
+    text: str
+    files: tuple[str, ...] = ()
+
+
+def _save(fig, out: Path, name: str) -> tuple[str, ...]:
+    files = []
+    for fmt in FORMATS:
+        path = Path("figures") / f"{name}.{fmt}"
+        fig.savefig(out / path, dpi=130 if fmt == "png" else None)
+        files.append(path.as_posix())
+    plt.close(fig)
+    return tuple(files)
+
+
+def _image(files: tuple[str, ...], alt: str) -> str:
+    return f"![{alt}]({files[0]})\n\n[PDF]({files[1]})"
+
+
+def _provenance(source: Source, runs: list[str]) -> str:
+    by_db: dict[str, list[str]] = {}
+    for db, study in source.studies:
+        by_db.setdefault(db, []).append(f"`{study}`")
+    lines = ["- Data: " + "; ".join(f"`{db}`: {', '.join(studies)}" for db, studies in by_db.items()),
+             f"- Profile: `{source.profile}`"]
+    lines += [f"- Runs: {line}" for line in runs]
+    lines += [f"- Not drawn: {note}" for note in source.notes]
+    return "\n".join(lines)
+
+
+def _band_runs(data: BandFigure) -> list[str]:
+    """One line per distinct set of curves: the runs behind each."""
+    lines: dict[str, list[str]] = {}
+    for panel in data.panels:
+        if panel.bands and panel.legend:
+            lines.setdefault(", ".join(f"{label(b.key)} {b.runs}" for b in panel.bands), []).append(panel.title)
+    return [f"{', '.join(titles)}: {curves}" for curves, titles in lines.items()]
+
+
+def _missing(title: str, reproduces: str, error: MissingData) -> Section:
+    return Section(title, f"Reproduces {reproduces}.\n\n**Not drawn:** {error}")
+
+
+def _band_section(title: str, reproduces: str, data: BandFigure, out: Path, name: str, extra: str = "") -> Section:
+    files = _save(draw_bands(data), out, name)
+    text = f"Reproduces {reproduces}.{extra}\n\n{_provenance(data.source, _band_runs(data))}\n\n{_image(files, title)}"
+    return Section(title, text, files)
+
+
+def comparison_section(catalog: Catalog, profile: str, out: Path) -> list[Section]:
+    title, reproduces = "Comparison of the methods (E2)", "paper Fig. 4 (`fig:ablation`)"
+    try:
+        data = gather_comparison(catalog, profile)
+    except MissingData as error:
+        return [_missing(title, reproduces, error)]
+    scale = count_scale(profile)
+    baselines = "; ".join(f"{b.name}: N_e={b.counts.n_e:,}, N_b={b.counts.n_b:,}, N_θ={b.counts.n_theta:,}"
+                          for b in LIMITED_BASELINES)
+    extra = (f" Eval image distance after every epoch (lower is better). The limited baselines, in the paper's "
+             f"units ({baselines}), run at × {scale:.3g} at this profile.")
+    return [_band_section(title, reproduces, data, out, "comparison", extra)]
+
+
+def counts_section(catalog: Catalog, profile: str, out: Path) -> list[Section]:
+    title = "N_e, N_b and N_θ per epoch, and their totals (E2)"
+    reproduces = ("the paper's claim in Sec. V-B that auto-tuning always uses fewer gradient updates, exploration "
+                  "steps and stored transitions than Optuna's fixed counts (the paper has no figure of it)")
+    sections = []
+    try:
+        sections.append(_band_section(title, reproduces, gather_counts(catalog, profile), out, "counts"))
+    except MissingData as error:
+        sections.append(_missing(title, reproduces, error))
+    try:
+        sections.append(Section("Totals per run (E2)", totals_markdown(gather_totals(catalog, profile))))
+    except MissingData as error:
+        sections.append(_missing("Totals per run (E2)", reproduces, error))
+    return sections
+
+
+def _stat(stat, digits: int = 0) -> str:
+    return f"{stat.mean:,.{digits}f} ± {stat.std:,.{digits}f}"
+
+
+def totals_markdown(table: TotalsTable) -> str:
+    lines = ["Mean ± std over each method's confirmation runs of the totals the harness recorded per run.", "",
+             _provenance(table.source, [f"{env}: " + ", ".join(f"{label(r.method)} {r.runs}" for r in table.rows
+                                                               if r.env == env)
+                                        for env in dict.fromkeys(r.env for r in table.rows)]), "",
+             "| env | method | runs | env steps | gradient updates | peak buffer (transitions) "
+             "| mean buffer (transitions) | CPU s | objective (image distance) |",
+             "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    lines += [f"| {r.env} | {label(r.method)} | {r.runs} | {_stat(r.env_steps)} | {_stat(r.grad_updates)} | "
+              f"{_stat(r.peak_buffer)} | {_stat(r.mean_buffer)} | {_stat(r.cpu_s, 1)} | {_stat(r.objective, 3)} |"
+              for r in table.rows]
+    claims = []
+    for env in dict.fromkeys(r.env for r in table.rows):
+        rows = {r.method: r for r in table.rows if r.env == env}
+        auto, fixed = rows.get("optuna-best-xi"), rows.get("optuna-best-fixed")
+        if auto and fixed:
+            ratios = [f"{getattr(auto, key).mean / getattr(fixed, key).mean:.2f}× the {what}"
+                      for key, what in (("env_steps", "env steps"), ("grad_updates", "gradient updates"),
+                                        ("mean_buffer", "mean stored transitions"))
+                      if getattr(fixed, key).mean > 0]
+            claims.append(f"- {env}: auto-tuning used {', '.join(ratios)} of Optuna's best fixed counts "
+                          f"(the paper: fewer of each).")
+    if claims:
+        lines += ["", "Auto-tuning against Optuna's best fixed counts, ratio of the means:", *claims]
+    return "\n".join(lines)
+
+
+def selected_markdown(table: SelectedTable) -> str:
+    def value(best, key, digits):
+        if best is None or key not in best.params:
+            return "–"
+        return f"{best.params[key]:.{digits}f}" if digits else f"{best.params[key]:,}"
+
+    def paper(row, key):
+        if row.paper is None:
+            return "–"
+        return f"{row.paper.xi:.3f}" if key == "xi" else f"{getattr(row.paper.counts, key):,}"
+
+    def trials(best):
+        return "–" if best is None else f"{best.complete}/{best.budget}"
+
+    lines = ["Each env's best COMPLETE trial of its two TPE studies (N_e, N_b, N_θ in the paper's units), next to "
+             "the values the paper's Optuna selected (Sec. V-B).", "",
+             _provenance(table.source, []), "",
+             "| env | ξ | ξ paper | N_e | N_e paper | N_b | N_b paper | N_θ | N_θ paper | trials fixed / ξ "
+             "| best objective fixed / ξ |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for row in table.rows:
+        objective = " / ".join("–" if b is None else f"{b.value:.3f}" for b in (row.fixed, row.autotune))
+        lines.append(f"| {row.env} | {value(row.autotune, 'xi', 3)} | {paper(row, 'xi')} "
+                     f"| {value(row.fixed, 'N_e', 0)} | {paper(row, 'n_e')} | {value(row.fixed, 'N_b', 0)} "
+                     f"| {paper(row, 'n_b')} | {value(row.fixed, 'N_theta', 0)} | {paper(row, 'n_theta')} "
+                     f"| {trials(row.fixed)} / {trials(row.autotune)} | {objective} |")
+    return "\n".join(lines)
+
+
+def selected_section(catalog: Catalog, profile: str, out: Path) -> list[Section]:
+    title, reproduces = "Optuna-selected values against the paper's (E2)", "the list of Sec. V-B"
+    try:
+        return [Section(title, selected_markdown(gather_selected(catalog, profile)))]
+    except MissingData as error:
+        return [_missing(title, reproduces, error)]
+
+
+def coverage_sections(catalog: Catalog, profile: str, out: Path) -> list[Section]:
+    reproduces = "paper Fig. 5 (`fig:coverage_traj`), which shows push"
+    envs = coverage_envs(catalog, profile)
+    if "push" not in envs:
+        envs = ("push", *envs)  # the paper's env: its absence gets a note
+    sections = []
+    for env in envs:
+        title = f"Coverage: {env} (E3)"
+        try:
+            data: CoverageFigure = gather_coverage(catalog, profile, env)
+        except MissingData as error:
+            sections.append(_missing(title, reproduces, error))
+            continue
+        files = _save(draw_coverage(data), out, f"coverage-{env}")
+        runs = [", ".join(f"{label(c.method)} seed {c.seed}" for c in data.cells[:len(data.methods)])
+                + " (one run per method, its lowest seed)"]
+        sections.append(Section(title, f"Reproduces {reproduces}. Epochs {', '.join(map(str, data.epochs))} are the "
+                                       f"paper's 20 and 40 of 50, scaled to the run's length.\n\n"
+                                       f"{_provenance(data.source, runs)}\n\n{_image(files, title)}", files))
+    return sections
+
+
+def elbo_sections(catalog: Catalog, profile: str, out: Path) -> list[Section]:
+    sections = []
+    title, reproduces = "ELBO against diversity: class curriculum (E1)", "paper Fig. 2 (`fig:explain_kl_change`)"
+    extra = (" The classes in the data rise from {0, 1} to {0..9} and fall back; test −β-ELBO, KL and "
+             "−log p(x|z) (the summed squared error of rig.vae) on held-out images of the same stage.")
+    try:
+        for data in gather_elbo_classes(catalog, profile):
+            study = data.source.studies[0][1]
+            sections.append(_band_section(f"{title}: {study}", reproduces, data, out, study, extra))
+    except MissingData as error:
+        sections.append(_missing(title, reproduces, error))
+    title = "ELBO against diversity: reach (E1)"
+    reproduces = ("paper Fig. 3 (`fig:explain_elbo_on_RIG`), panels (a) Sim:Angles and (b) Sim:Workspace "
+                  "(panel (c) is the real robot)")
+    try:
+        sections.append(_band_section(title, reproduces, gather_elbo_robot(catalog, profile), out, "elbo-robot",
+                                      " Test −β-ELBO of the VAE on held-out goal images after each epoch."))
+    except MissingData as error:
+        sections.append(_missing(title, reproduces, error))
+    return sections
+
+
+def curriculum_sections(catalog: Catalog, profile: str, out: Path) -> list[Section]:
+    reproduces = "paper Fig. 6 (`fig:curriculum`), panels (a) navigation, ξ = 0.608, and (b) robot, ξ = 1"
+    sections = []
+    for curriculum in CURRICULA:
+        title = f"Curriculum: {curriculum} (E4)"
+        try:
+            data = gather_curriculum(catalog, profile, curriculum)
+        except MissingData as error:
+            sections.append(_missing(title, reproduces, error))
+            continue
+        sections.append(_band_section(title, reproduces, data, out, f"curriculum-{curriculum}",
+                                      " Dashed lines: the epochs at which the env switches (unannounced)."))
+    return sections
+
+
+def optuna_sections(catalog: Catalog, profile: str, out: Path) -> list[Section]:
+    title = "Optuna's history and hyperparameter importances"
+    try:
+        refs = gather_tpe_studies(catalog, profile)
+    except MissingData as error:
+        return [_missing(title, "no paper figure", error)]
+    sections = []
+    for ref in refs:
+        study = optuna.load_study(study_name=ref.name, storage=ref.storage)
+        files = _save(draw_history(study), out, f"optuna-history-{ref.name}")
+        text = f"- Data: `{ref.db}`: `{ref.name}`\n- Profile: `{profile}`\n\n{_image(files, ref.name + ' history')}"
+        params = {name for t in study.get_trials(deepcopy=False) for name in t.params}
+        if len(params) > 1:
+            more = _save(draw_importances(study), out, f"optuna-importance-{ref.name}")
+            files += more
+            text += f"\n\n{_image(more, ref.name + ' importances')}"
+        else:
+            text += f"\n\nNo importance plot: the study searches one parameter ({', '.join(params)}), whose " \
+                    f"importance is 1 by construction."
+        sections.append(Section(f"{title}: {ref.name}", "No paper figure; Optuna's own plots.\n\n" + text, files))
+    return sections
+
+
+SECTIONS: tuple[Callable[[Catalog, str, Path], list[Section]], ...] = (
+    elbo_sections, comparison_section, counts_section, selected_section, coverage_sections, curriculum_sections,
+    optuna_sections,
+)
+"""in the paper's order: E1, E2, E3, E4, then Optuna's plots"""
+
+
+def build(dbs: list[str], profile: str, out: Path) -> list[Section]:
+    """Writes out/figures/* and out/REPORT.md; the sections written."""
+    figures = out / "figures"
+    figures.mkdir(parents=True, exist_ok=True)
+    for fmt in FORMATS:  # a figure not drawn this time must not linger from an earlier run
+        for old in figures.glob(f"*.{fmt}"):
+            old.unlink()
+    catalog = open_catalog(dbs)
+    sections = [s for make in SECTIONS for s in make(catalog, profile, out)]
+    (out / "REPORT.md").write_text(_header(catalog, dbs, profile) + "".join(
+        f"\n## {s.title}\n\n{s.text}\n" for s in sections))
+    return sections
+
+
+def _header(catalog: Catalog, dbs: list[str], profile: str) -> str:
+    stamp = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    lines = ["# rig-autotune: report", "",
+             f"Written by `python -m reports` (`make report`) on {stamp}, at profile **{profile}**, from the "
+             f"study DBs below and nothing else. Curves are the mean ± one standard deviation over runs (ddof 0); "
+             f"epochs count from 0; N_e, N_b, N_θ in figures are the profile's (× {count_scale(profile):.3g} of the "
+             f"paper's), in tables of Optuna's choices the paper's.", ""]
+    if not dbs:
+        lines.append("**No study DB was given or found** (studies/*.db): every figure below is a note.")
+    for db in dbs:
+        names = [s.name for s in catalog.studies if s.db == db]
+        lines.append(f"- `{db}`: {', '.join(f'`{n}`' for n in names) or 'no studies'}")
+    lines += [f"- **Problem:** {p}" for p in catalog.problems]
+    others = [p for p in catalog.profiles if p != profile]
+    if others:
+        lines += ["", f"The DBs also hold studies at profile(s) {', '.join(others)}: "
+                      f"`make report PROFILE={others[0]}` reports those."]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m reports", description=__doc__.splitlines()[0])
+    parser.add_argument("--db", nargs="*", help="study DBs (SQLite files; default: studies/*.db)")
+    parser.add_argument("--profile", choices=tuple(PROFILES), default="quick",
+                        help="the profile whose studies are reported (default: quick)")
+    parser.add_argument("--out", type=Path, default=REPORTS_DIR, help="writes OUT/REPORT.md and OUT/figures/")
+    args = parser.parse_args(argv)
+    dbs = args.db if args.db is not None else sorted(str(p) for p in STUDIES_DIR.glob("*.db"))
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    start = time.perf_counter()
+    sections = build(dbs, args.profile, args.out)
+    drawn = sum(len(s.files) for s in sections)
+    notes = sum("**Not drawn:**" in s.text for s in sections)
+    print(f"wrote {args.out / 'REPORT.md'} and {drawn} figure files ({notes} sections are notes) "
+          f"in {time.perf_counter() - start:.1f} s", file=sys.stderr)

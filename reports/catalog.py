@@ -1,0 +1,130 @@
+"""The study DBs a report reads: the studies in them, and the COMPLETE runs of a study.
+
+Nothing here writes: a DB is opened through the harness's validated storage (harness.storage.resolve)
+and its artifact store is read where it lies.
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+import optuna
+from optuna.artifacts import FileSystemArtifactStore
+from optuna.artifacts.exceptions import ArtifactNotFound
+from optuna.storages import RDBStorage
+from optuna.trial import TrialState
+
+from experiments.elbo_diversity import STUDY_ATTR as ELBO_ATTR
+from harness.plan import PLAN_ATTR
+from harness.storage import resolve
+
+
+@dataclass(frozen=True)
+class StudyRef:
+    """One study of one DB."""
+
+    name: str
+    db: str
+    """the DB file, as given on the command line"""
+    storage: RDBStorage = field(repr=False, compare=False)
+    artifacts: Path = field(repr=False, compare=False)
+    """the folder of the DB's artifact store (it may not exist)"""
+    user_attrs: Mapping = field(repr=False, compare=False)
+
+    @property
+    def plan(self) -> Mapping | None:
+        """The harness's plan (TPE and confirm studies), else None."""
+        return self.user_attrs.get(PLAN_ATTR)
+
+    @property
+    def elbo(self) -> Mapping | None:
+        """The settings of an E1 study, else None."""
+        return self.user_attrs.get(ELBO_ATTR)
+
+    @property
+    def profile(self) -> str | None:
+        for attrs in (self.plan, self.elbo):
+            if attrs is not None:
+                return attrs.get("profile")
+        return None
+
+
+@dataclass(frozen=True)
+class Run:
+    """A COMPLETE trial, with what the harness or E1 stored on it."""
+
+    study: str
+    number: int
+    value: float
+    params: Mapping
+    method: str | None
+    """the harness's method user attribute (None for E1)"""
+    seed: int | None
+    series: Mapping[str, list]
+    """a list per recorded quantity, one entry per epoch"""
+    cost: Mapping
+    """the harness's totals (empty for E1)"""
+    trajectories_artifact: str | None
+
+
+@dataclass(frozen=True)
+class Catalog:
+    studies: tuple[StudyRef, ...]
+    problems: tuple[str, ...]
+    """DBs that could not be read, and study names found in more than one DB"""
+
+    def find(self, name: str) -> StudyRef | None:
+        return next((s for s in self.studies if s.name == name), None)
+
+    def select(self, keep: Callable[[StudyRef], bool]) -> tuple[StudyRef, ...]:
+        return tuple(s for s in self.studies if keep(s))
+
+    @property
+    def profiles(self) -> tuple[str, ...]:
+        return tuple(sorted({s.profile for s in self.studies if s.profile}))
+
+
+def open_catalog(dbs: Sequence[str]) -> Catalog:
+    studies: list[StudyRef] = []
+    problems: list[str] = []
+    for db in dbs:
+        try:
+            target = resolve(None, db, None, None, must_exist=True)
+            storage = target.open()
+            summaries = optuna.get_all_study_summaries(storage, include_best_trial=False)
+        except ValueError as error:
+            problems.append(f"`{db}` was not read: {error}")
+            continue
+        for summary in summaries:
+            if any(s.name == summary.study_name for s in studies):
+                problems.append(f"study `{summary.study_name}` is in more than one DB; `{db}`'s copy was left out")
+                continue
+            studies.append(StudyRef(summary.study_name, db, storage, target.artifacts, summary.user_attrs))
+    return Catalog(tuple(studies), tuple(problems))
+
+
+def complete_runs(ref: StudyRef) -> tuple[Run, ...]:
+    trials = ref.storage.get_all_trials(ref.storage.get_study_id_from_name(ref.name), deepcopy=False,
+                                        states=(TrialState.COMPLETE,))
+    return tuple(Run(study=ref.name, number=t.number, value=t.value, params=t.params,
+                     method=t.user_attrs.get("method"), seed=t.user_attrs.get("seed"),
+                     series=t.user_attrs.get("series", {}), cost=t.user_attrs.get("cost", {}),
+                     trajectories_artifact=t.user_attrs.get("trajectories_artifact"))
+                 for t in trials)
+
+
+def load_trajectories(ref: StudyRef, artifact_id: str) -> dict[str, np.ndarray]:
+    """The arrays of a run's trajectories.npz (epoch, positions, goal_positions); ValueError if the
+    artifact is not in the store."""
+    store = FileSystemArtifactStore(str(ref.artifacts))
+    try:
+        with store.open_reader(artifact_id) as reader:
+            data = reader.read()
+    except ArtifactNotFound:
+        raise ValueError(f"artifact {artifact_id} is not in {ref.artifacts}") from None
+    with np.load(io.BytesIO(data)) as arrays:
+        return {key: arrays[key] for key in arrays.files}

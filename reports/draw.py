@@ -1,0 +1,141 @@
+"""The drawers: a gatherer's dataclass in, a matplotlib Figure out; nothing is read here."""
+
+from __future__ import annotations
+
+import math
+import textwrap
+import warnings
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only; no display is needed or wanted
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import optuna  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from optuna.visualization import matplotlib as optuna_plots  # noqa: E402
+
+from reports.gather import BandFigure, CoverageFigure, Panel  # noqa: E402
+from reports.style import color, label, linestyle  # noqa: E402
+
+PANEL_SIZE = (4.6, 3.4)
+"""inches per panel"""
+MIN_WIDTH = 9.0
+"""inches: room for the title and a legend under a figure of one or two panels"""
+
+
+def _runs_note(panel: Panel) -> str:
+    runs = sorted({b.runs for b in panel.bands})
+    if not runs:
+        return ""
+    counts = f"{runs[0]}" if len(runs) == 1 else f"{runs[0]}–{runs[-1]}"
+    return f"{counts} run{'s' if runs[-1] > 1 else ''} per curve"
+
+
+def _grid(n: int, ncols: int, panel_size=PANEL_SIZE) -> tuple[Figure, np.ndarray]:
+    nrows = math.ceil(n / ncols)
+    fig, axes = plt.subplots(nrows, ncols, squeeze=False,
+                             figsize=(max(MIN_WIDTH, panel_size[0] * ncols), panel_size[1] * nrows + 1.4))
+    for ax in axes.flat[n:]:
+        ax.remove()
+    return fig, axes.flat[:n]
+
+
+def draw_bands(data: BandFigure) -> Figure:
+    fig, axes = _grid(len(data.panels), data.ncols)
+    # One legend under the figure when every panel shows the same curves, else one in each panel.
+    keyed = [p for p in data.panels if p.legend]
+    shared = len({tuple(b.key for b in p.bands) for p in keyed}) == 1
+    handles: dict[str, Line2D] = {}
+    for ax, panel in zip(axes, data.panels):
+        for band in panel.bands:
+            mean, std = np.asarray(band.mean), np.asarray(band.std)
+            if panel.legend:
+                (line,) = ax.plot(band.x, mean, color=color(band.key), ls=linestyle(band.key), lw=1.6,
+                                  label=label(band.key))
+                ax.fill_between(band.x, mean - std, mean + std, color=line.get_color(), alpha=0.2, lw=0)
+                handles.setdefault(band.key, line)
+            else:
+                ax.step(band.x, mean, where="mid", color="0.3", lw=1.6)
+        for epoch, name in data.switches:
+            ax.axvline(epoch, color="0.4", ls="--", lw=1)
+            ax.annotate(name, (epoch, 1), xycoords=("data", "axes fraction"), xytext=(3, -3),
+                        textcoords="offset points", va="top", fontsize=8, color="0.3", rotation=90,
+                        bbox=dict(boxstyle="square,pad=0.1", fc="white", ec="none", alpha=0.8))
+        if panel.log:
+            ax.set_yscale("log")
+        note = _runs_note(panel) if panel.legend else ""
+        ax.set_title(panel.title + (f"\n({note})" if note else ""), fontsize=10)
+        ax.set_xlabel(data.xlabel)
+        ax.set_ylabel(panel.ylabel)
+        ax.grid(alpha=0.3)
+        ax.xaxis.get_major_locator().set_params(integer=True)
+        if panel.legend and not shared:
+            ax.legend(fontsize=8)
+    _finish(fig, data.title, list(handles.values()) if shared else [], [label(k) for k in handles] if shared else [])
+    return fig
+
+
+def _finish(fig: Figure, title: str, handles, labels) -> None:
+    """The title (wrapped to the figure's width), one legend under the panels, and room for both."""
+    width = fig.get_figwidth()
+    fig.suptitle(textwrap.fill(title, int(width * 11)), fontsize=11)
+    ncol = max(1, min(len(labels), int(width // 3.2)))
+    rows = math.ceil(len(labels) / ncol)
+    if labels:
+        fig.legend(handles, labels, loc="lower center", ncol=ncol, frameon=False, fontsize=9)
+    fig.tight_layout(rect=(0, (0.28 * rows + 0.1) / fig.get_figheight() if labels else 0, 1, 1))
+
+
+def draw_coverage(data: CoverageFigure) -> Figure:
+    """Rows: epochs; columns: methods. Each eval episode in its own colour, its goal a cross of that colour."""
+    fig, axes = _grid(len(data.cells), len(data.methods), panel_size=(3.4, 3.6))
+    everything = np.concatenate([np.concatenate([c.positions.reshape(-1, 2), c.goals]) for c in data.cells])
+    low, high = everything.min(axis=0), everything.max(axis=0)
+    margin = 0.05 * max(high - low) + 1e-9
+    colors = plt.get_cmap("tab10")
+    unit = " (m)" if data.robot else ""
+    for ax, cell in zip(axes, data.cells):
+        for i, (path, goal) in enumerate(zip(cell.positions, cell.goals)):
+            c = colors(i % 10)
+            ax.plot(path[:, 0], path[:, 1], color=c, lw=1.2)
+            ax.plot(*path[0], "o", color=c, ms=4)
+            ax.plot(*goal, "x", color=c, ms=8, mew=2)
+        ax.set_xlim(low[0] - margin, high[0] + margin)
+        ax.set_ylim(low[1] - margin, high[1] + margin)
+        ax.set_aspect("equal", adjustable="box")
+        ax.set_title(f"{label(cell.method)}\nepoch {cell.epoch} (seed {cell.seed})", fontsize=9)
+        ax.set_xlabel(f"x{unit}")
+        ax.set_ylabel(f"y{unit}")
+    what = "end-effector" if data.robot else "point"
+    proxies = [Line2D([], [], color="0.3", lw=1.2), Line2D([], [], color="0.3", marker="o", ls="", ms=4),
+               Line2D([], [], color="0.3", marker="x", ls="", ms=8, mew=2)]
+    _finish(fig, f"{data.env}: {what} xy of the evaluation episodes at epochs {' and '.join(map(str, data.epochs))} "
+                 f"(one colour per episode)", proxies, ["trajectory", "start", "goal of the same colour's episode"])
+    return fig
+
+
+def _optuna_figure(plot, study: optuna.Study, title: str, size: tuple[float, float]):
+    with warnings.catch_warnings():  # Optuna marks its matplotlib plots experimental
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        ax = plot(study)
+    for loc in ("left", "center"):  # Optuna's own title sits on the left; one title only
+        ax.set_title("", loc=loc)
+    ax.set_title(f"{study.study_name}: {title}")
+    ax.figure.set_size_inches(*size)
+    ax.figure.tight_layout()
+    return ax
+
+
+def draw_history(study: optuna.Study) -> Figure:
+    ax = _optuna_figure(optuna_plots.plot_optimization_history, study, "optimization history", (7, 4.2))
+    ax.set_ylabel("objective: eval image distance")
+    ax.xaxis.get_major_locator().set_params(integer=True)
+    return ax.figure
+
+
+def draw_importances(study: optuna.Study) -> Figure:
+    return _optuna_figure(optuna_plots.plot_param_importances, study, "hyperparameter importances (fANOVA)",
+                          (7, 3.2)).figure

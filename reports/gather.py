@@ -1,0 +1,438 @@
+"""The gatherers: pure functions from the study DBs (a Catalog) to one figure's or table's data.
+
+Each returns a frozen dataclass that `reports.draw` turns into a figure (or `reports.build` into a
+Markdown table), or raises MissingData saying what is missing and which command makes it. Curves are
+the mean and the standard deviation (over runs, ddof 0) per epoch; epochs are counted from 0 as the
+trainer stores them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+from experiments.elbo_diversity import ROBOT_VARIABLES
+from harness.definition import LIMITED_BASELINES, OPTUNA_BEST, PaperResult, count_scale, load
+from reports.catalog import Catalog, Run, StudyRef, complete_runs, load_trajectories
+from rig.envs import CURRICULA, ENV_IDS
+
+PAPER_ENVS = ("push", "multipush", "nowall", "multiwall")
+"""the paper's E2 environments, in its order; other envs with studies follow alphabetically"""
+METHODS = (OPTUNA_BEST["autotune"], OPTUNA_BEST["fixed"], *(b.name for b in LIMITED_BASELINES))
+"""the confirmation methods, in the order of the paper's legend"""
+COVERAGE_FRACTIONS = (0.4, 0.8)
+"""the paper's coverage epochs, 20 and 40 of 50, as fractions of a run"""
+
+
+class MissingData(Exception):
+    """The DBs lack what a figure needs; the message says what, and the command that makes it."""
+
+
+@dataclass(frozen=True)
+class Source:
+    """Where a figure's data came from."""
+
+    profile: str
+    studies: tuple[tuple[str, str], ...]
+    """(DB, study name) of every study read"""
+    notes: tuple[str, ...] = ()
+    """parts left out for lack of data"""
+
+
+@dataclass(frozen=True)
+class Band:
+    """One curve: mean and std over runs at every epoch."""
+
+    key: str
+    """a method name, an E1 setting or condition; reports.style labels and colours it"""
+    x: tuple[int, ...]
+    mean: tuple[float, ...]
+    std: tuple[float, ...]
+    runs: int
+
+
+@dataclass(frozen=True)
+class Panel:
+    title: str
+    ylabel: str
+    bands: tuple[Band, ...]
+    legend: bool = True
+    """False for a panel that only shows the setting (E1's number of classes): steps, no legend entry"""
+    log: bool = False
+    """a log y axis (counts that span orders of magnitude)"""
+
+
+@dataclass(frozen=True)
+class BandFigure:
+    """Panels of mean +- std curves over epochs."""
+
+    title: str
+    panels: tuple[Panel, ...]
+    ncols: int
+    source: Source
+    xlabel: str = "epoch"
+    switches: tuple[tuple[int, str], ...] = ()
+    """vertical lines (epoch, label) in every panel: a curriculum's env switches"""
+
+
+@dataclass(frozen=True)
+class Paths:
+    """One method's evaluation trajectories at one epoch (one run)."""
+
+    method: str
+    epoch: int
+    seed: int
+    positions: np.ndarray
+    """(episodes, steps, 2) xy"""
+    goals: np.ndarray
+    """(episodes, 2) goal xy"""
+
+
+@dataclass(frozen=True)
+class CoverageFigure:
+    env: str
+    epochs: tuple[int, ...]
+    cells: tuple[Paths, ...]
+    """row-major: one row per epoch, one column per method"""
+    methods: tuple[str, ...]
+    robot: bool
+    """end-effector positions in metres (robot) or the point's (navigation)"""
+    source: Source
+
+
+@dataclass(frozen=True)
+class Stat:
+    mean: float
+    std: float
+
+
+@dataclass(frozen=True)
+class TotalsRow:
+    env: str
+    method: str
+    runs: int
+    env_steps: Stat
+    grad_updates: Stat
+    peak_buffer: Stat
+    """peak replay-buffer transitions"""
+    mean_buffer: Stat
+    """mean replay-buffer transitions over epochs"""
+    cpu_s: Stat
+    objective: Stat
+    """the trial value: mean eval image distance over the last epochs"""
+
+
+@dataclass(frozen=True)
+class TotalsTable:
+    rows: tuple[TotalsRow, ...]
+    source: Source
+
+
+@dataclass(frozen=True)
+class Best:
+    study: str
+    complete: int
+    budget: int
+    params: dict
+    value: float
+
+
+@dataclass(frozen=True)
+class SelectedRow:
+    env: str
+    fixed: Best | None
+    autotune: Best | None
+    paper: PaperResult | None
+
+
+@dataclass(frozen=True)
+class SelectedTable:
+    rows: tuple[SelectedRow, ...]
+    source: Source
+
+
+# --- helpers ---------------------------------------------------------------------------------------
+
+def band(key: str, runs: list[Run], quantity: str) -> Band:
+    """Mean and std of `quantity` over `runs`, epoch by epoch, over the epochs every run has."""
+    values = [r.series[quantity] for r in runs]
+    length = min(len(v) for v in values)
+    stack = np.asarray([v[:length] for v in values], dtype=float)
+    return Band(key, tuple(int(e) for e in runs[0].series["epoch"][:length]), tuple(stack.mean(axis=0).tolist()),
+                tuple(stack.std(axis=0).tolist()), len(runs))
+
+
+def by_method(runs: tuple[Run, ...]) -> dict[str, list[Run]]:
+    """Runs grouped by method, in the paper's legend order, other methods after."""
+    groups: dict[str, list[Run]] = {}
+    for run in runs:
+        groups.setdefault(run.method or "unknown", []).append(run)
+    order = [m for m in METHODS if m in groups] + sorted(set(groups) - set(METHODS))
+    return {m: groups[m] for m in order}
+
+
+def _env_order(envs) -> list[str]:
+    return [e for e in PAPER_ENVS if e in envs] + sorted(set(envs) - set(PAPER_ENVS))
+
+
+def _harness_studies(catalog: Catalog, profile: str, kind: str, curricula: bool) -> dict[str, list[StudyRef]]:
+    """Harness studies of `kind` at `profile` by env: the static envs, or the curricula."""
+    found: dict[str, list[StudyRef]] = {}
+    for ref in catalog.select(lambda s: s.plan is not None and s.plan["kind"] == kind and s.plan["profile"] == profile):
+        if (ref.plan["env"] in CURRICULA) == curricula:
+            found.setdefault(ref.plan["env"], []).append(ref)
+    return {env: found[env] for env in _env_order(found)}
+
+
+def _with_series(runs: tuple[Run, ...], quantities: tuple[str, ...]) -> tuple[Run, ...]:
+    return tuple(r for r in runs if all(q in r.series and r.series[q] for q in ("epoch", *quantities)))
+
+
+def _confirm_runs(catalog: Catalog, profile: str,
+                  quantities: tuple[str, ...]) -> tuple[dict[str, tuple[StudyRef, tuple[Run, ...]]], list[str]]:
+    """COMPLETE runs with `quantities` of every static env's confirm study, and notes on the empty ones."""
+    studies = _harness_studies(catalog, profile, "confirm", False)
+    if not studies:
+        raise MissingData(f"no confirmation study (`<env>-confirm-{profile}`) in the DBs; run "
+                          f"`rig-autotune study --env ENV --profile {profile}`, then "
+                          f"`rig-autotune confirm --env ENV --profile {profile}`")
+    found, notes = {}, []
+    for env, refs in studies.items():
+        ref = refs[0]
+        runs = _with_series(complete_runs(ref), quantities)
+        if runs:
+            found[env] = (ref, runs)
+        else:
+            notes.append(f"{env}: `{ref.name}` has no COMPLETE run yet")
+    if not found:
+        raise MissingData("; ".join(notes))
+    return found, notes
+
+
+def _source(profile: str, refs, notes=()) -> Source:
+    return Source(profile, tuple((r.db, r.name) for r in refs), tuple(notes))
+
+
+def is_robot(env: str) -> bool:
+    """Whether an env's positions are a robot's end effector (metres)."""
+    stages = [name for _, name in CURRICULA.get(env, ((0, env),))]
+    return all(name in ENV_IDS and gym.spec(ENV_IDS[name]).entry_point.startswith("rig.envs.robot") for name in stages)
+
+
+# --- E2: comparison, counts, totals, selected values -------------------------------------------------
+
+def gather_comparison(catalog: Catalog, profile: str) -> BandFigure:
+    """Paper Fig. ablation: eval image distance per method, one panel per env (confirmation runs)."""
+    found, notes = _confirm_runs(catalog, profile, ("image_distance",))
+    panels = tuple(Panel(env, "eval image distance to goal", tuple(band(m, rs, "image_distance")
+                                                                for m, rs in by_method(runs).items()))
+                   for env, (_, runs) in found.items())
+    return BandFigure("Evaluation image distance: Optuna with and without auto-tuning, and limited baselines",
+                      panels, ncols=min(4, len(panels)), source=_source(profile, [r for r, _ in found.values()], notes))
+
+
+COUNT_SERIES = (("n_e", "N_e", "env steps / epoch"), ("n_b", "N_b", "buffer capacity (transitions)"),
+                ("n_theta", "N_θ", "gradient updates / epoch"))
+
+
+def gather_counts(catalog: Catalog, profile: str) -> BandFigure:
+    """N_e, N_b and N_theta each method used over the epochs, one row of three panels per env."""
+    keys = tuple(k for k, _, _ in COUNT_SERIES)
+    found, notes = _confirm_runs(catalog, profile, keys)
+    panels = tuple(Panel(f"{env}: {name}", ylabel, tuple(band(m, rs, key) for m, rs in by_method(runs).items()),
+                         log=True)
+                   for env, (_, runs) in found.items() for key, name, ylabel in COUNT_SERIES)
+    return BandFigure(f"N_e, N_b and N_θ per epoch at profile {profile} (the paper's counts × {count_scale(profile):.3g})",
+                      panels, ncols=3,
+                      source=_source(profile, [r for r, _ in found.values()], notes))
+
+
+def _stat(values) -> Stat:
+    values = np.asarray(values, dtype=float)
+    return Stat(float(values.mean()), float(values.std()))
+
+
+def gather_totals(catalog: Catalog, profile: str) -> TotalsTable:
+    """The totals of every confirmation method: env steps, gradient updates, stored transitions, CPU."""
+    found, notes = _confirm_runs(catalog, profile, ())
+    rows = []
+    for env, (_, runs) in found.items():
+        for method, group in by_method(tuple(r for r in runs if r.cost)).items():
+            cost = lambda key: _stat([r.cost[key] for r in group])  # noqa: E731
+            rows.append(TotalsRow(env, method, len(group), cost("env_steps"), cost("grad_updates"),
+                                  cost("peak_buffer_transitions"), cost("mean_buffer_transitions"), cost("cpu_s"),
+                                  _stat([r.value for r in group])))
+    if not rows:
+        raise MissingData("the confirmation runs carry no cost totals")
+    return TotalsTable(tuple(rows), _source(profile, [r for r, _ in found.values()], notes))
+
+
+def _paper(env: str) -> PaperResult | None:
+    try:
+        return load(env).paper
+    except ValueError:  # an env without a definition in studies/: no paper values
+        return None
+
+
+def gather_selected(catalog: Catalog, profile: str) -> SelectedTable:
+    """The best trial of each env's two TPE studies, next to the paper's values."""
+    studies = _harness_studies(catalog, profile, "tpe", False)
+    if not studies:
+        raise MissingData(f"no TPE study (`<env>-fixed-{profile}`, `<env>-autotune-{profile}`) in the DBs; "
+                          f"run `rig-autotune study --env ENV --profile {profile}`")
+    rows, refs = [], []
+    for env, env_refs in studies.items():
+        best = {}
+        for ref in env_refs:
+            refs.append(ref)
+            runs = complete_runs(ref)
+            if runs:
+                top = min(runs, key=lambda r: r.value)
+                best[ref.plan["mode"]] = Best(ref.name, len(runs), ref.plan["budget"], dict(top.params), top.value)
+        rows.append(SelectedRow(env, best.get("fixed"), best.get("autotune"), _paper(env)))
+    return SelectedTable(tuple(rows), _source(profile, refs))
+
+
+def gather_tpe_studies(catalog: Catalog, profile: str) -> tuple[StudyRef, ...]:
+    """The TPE studies whose history and importances Optuna plots, each with a COMPLETE trial."""
+    refs = [ref for refs in _harness_studies(catalog, profile, "tpe", False).values() for ref in refs]
+    refs += [ref for refs in _harness_studies(catalog, profile, "tpe", True).values() for ref in refs]
+    with_trials = tuple(ref for ref in refs if complete_runs(ref))
+    if not with_trials:
+        raise MissingData(f"no TPE study with a COMPLETE trial at profile {profile}; "
+                          f"run `rig-autotune study --env ENV --profile {profile}`")
+    return with_trials
+
+
+# --- E3: coverage ----------------------------------------------------------------------------------
+
+def coverage_epochs(epochs: int) -> tuple[int, ...]:
+    """The paper's epochs 20 and 40 of 50, scaled to a run of `epochs` (0-based, distinct)."""
+    return tuple(sorted({min(epochs - 1, round(f * epochs)) for f in COVERAGE_FRACTIONS}))
+
+
+def gather_coverage(catalog: Catalog, profile: str, env: str) -> CoverageFigure:
+    """Paper Fig. coverage: each method's eval trajectories at two epochs, from its lowest-seed run."""
+    studies = _harness_studies(catalog, profile, "confirm", env in CURRICULA).get(env)
+    if not studies:
+        raise MissingData(f"no confirmation study `{env}-confirm-{profile}` in the DBs; "
+                          f"run `rig-autotune confirm --env {env} --profile {profile}`")
+    ref = studies[0]
+    runs = [r for r in complete_runs(ref) if r.trajectories_artifact]
+    if not runs:
+        raise MissingData(f"`{ref.name}` has no COMPLETE run with a trajectories artifact")
+    first = {m: min(rs, key=lambda r: r.seed) for m, rs in by_method(tuple(runs)).items()}
+    arrays, notes = {}, []
+    for method, run in first.items():
+        try:
+            arrays[method] = (run, load_trajectories(ref, run.trajectories_artifact))
+        except ValueError as error:
+            notes.append(f"{method}: {error}")
+    if not arrays:
+        raise MissingData("; ".join(notes))
+    epochs = coverage_epochs(min(len(a["epoch"]) for _, a in arrays.values()))
+    cells = tuple(Paths(m, e, run.seed, a["positions"][e], a["goal_positions"][e])
+                  for e in epochs for m, (run, a) in arrays.items())
+    return CoverageFigure(env, epochs, cells, tuple(arrays), is_robot(env), _source(profile, [ref], notes))
+
+
+def coverage_envs(catalog: Catalog, profile: str) -> tuple[str, ...]:
+    """The static envs with a confirmation study at `profile`, push (the paper's) first."""
+    return tuple(_harness_studies(catalog, profile, "confirm", False))
+
+
+# --- E4: curricula ---------------------------------------------------------------------------------
+
+def gather_curriculum(catalog: Catalog, profile: str, curriculum: str) -> BandFigure:
+    """Paper Fig. curriculum: N_e (= N_theta under auto-tuning), N_b and the eval image distance over
+    the epochs of a curriculum's confirmation runs, with its env switches marked."""
+    quantities = ("env", "n_e", "n_b", "image_distance")
+    studies = _harness_studies(catalog, profile, "confirm", True).get(curriculum)
+    if not studies:
+        raise MissingData(f"no confirmation study `{curriculum}-confirm-{profile}` in the DBs; run "
+                          f"`rig-autotune study --env {curriculum} --profile {profile}`, then "
+                          f"`rig-autotune confirm --env {curriculum} --profile {profile}`")
+    ref = studies[0]
+    runs = _with_series(complete_runs(ref), quantities)
+    if not runs:
+        raise MissingData(f"`{ref.name}` has no COMPLETE run yet")
+    stages = runs[0].series["env"]
+    switches = tuple((int(e), stages[i]) for i, e in enumerate(runs[0].series["epoch"])
+                     if i == 0 or stages[i] != stages[i - 1])
+    groups = by_method(runs)
+    panels = tuple(Panel(title, label, tuple(band(m, rs, key) for m, rs in groups.items()))
+                   for key, title, label in (("n_e", "N_e (= N_θ under auto-tuning)", "env steps / epoch"),
+                                             ("n_b", "N_b", "buffer capacity (transitions)"),
+                                             ("image_distance", "performance", "eval image distance to goal")))
+    return BandFigure(f"{curriculum}: " + " → ".join(f"{name} (epoch {e})" for e, name in switches),
+                      panels, ncols=3, source=_source(profile, [ref]), switches=switches[1:])
+
+
+# --- E1: ELBO vs diversity ---------------------------------------------------------------------------
+
+ELBO_TERMS = (("neg_elbo", "−β-ELBO"), ("kl", "KL[q(z|x) ‖ p(z)]"), ("recon", "−log p(x|z) (SSE)"))
+
+
+def setting_key(beta: float, latent_dim: int) -> str:
+    return f"β={beta:g}, z={latent_dim}"
+
+
+def robot_key(variable: str, value: float) -> str:
+    return {"camera_elevation": f"elevation {value:g}°", "workspace_scale": f"workspace ×{value:g}"}[variable]
+
+
+def _elbo_studies(catalog: Catalog, profile: str, part: str) -> tuple[StudyRef, ...]:
+    return catalog.select(lambda s: s.elbo is not None and s.elbo["part"] == part and s.elbo["profile"] == profile)
+
+
+def gather_elbo_classes(catalog: Catalog, profile: str) -> tuple[BandFigure, ...]:
+    """Paper Fig. explain_kl_change, one figure per dataset study: the number of classes in the data,
+    and the test -beta-ELBO, KL and -log p per (beta, z) over the epochs of the class curriculum."""
+    figures = []
+    for ref in _elbo_studies(catalog, profile, "classes"):
+        runs = _with_series(complete_runs(ref), ("classes", "neg_elbo", "kl", "recon"))
+        if not runs:
+            continue
+        groups: dict[str, list[Run]] = {}
+        for run in sorted(runs, key=lambda r: (-r.params["beta"], -r.params["latent_dim"])):
+            groups.setdefault(setting_key(run.params["beta"], run.params["latent_dim"]), []).append(run)
+        classes = band("classes in the data", runs, "classes")
+        panels = (Panel("class curriculum", "classes", (classes,), legend=False),
+                  *(Panel(label, label, tuple(band(k, rs, q) for k, rs in groups.items())) for q, label in ELBO_TERMS))
+        attrs = ref.elbo
+        figures.append(BandFigure(
+            f"{attrs['description']}: {attrs['train_per_class']} train / {attrs['test_per_class']} test images per "
+            f"class and stage, blanks for absent classes, {attrs['stage_epochs']} epochs per stage",
+            panels, ncols=2, source=_source(profile, [ref])))
+    if not figures:
+        raise MissingData(f"no E1 class-curriculum study with a COMPLETE trial at profile {profile}; "
+                          f"run `make elbo-diversity PROFILE={profile}`")
+    return tuple(figures)
+
+
+def gather_elbo_robot(catalog: Catalog, profile: str) -> BandFigure:
+    """Paper Fig. explain_elbo_on_RIG (simulated panels): test -beta-ELBO on reach goal images over the
+    VAE's epochs, one curve per camera elevation and per workspace size."""
+    panels, refs, notes = [], [], []
+    titles = {"camera_elevation": "Sim: camera angles", "workspace_scale": "Sim: workspace"}
+    found = {ref.elbo["variable"]: ref for ref in _elbo_studies(catalog, profile, "robot")}
+    for variable in ROBOT_VARIABLES:
+        ref = found.get(variable)
+        runs = _with_series(complete_runs(ref), ("neg_elbo",)) if ref else ()
+        if not runs:
+            notes.append(f"no COMPLETE run of reach with varied {variable} at profile {profile}")
+            continue
+        refs.append(ref)
+        groups: dict[str, list[Run]] = {}
+        for run in sorted(runs, key=lambda r: r.params[variable]):
+            groups.setdefault(robot_key(variable, run.params[variable]), []).append(run)
+        panels.append(Panel(titles[variable], "test −β-ELBO", tuple(band(k, rs, "neg_elbo") for k, rs in groups.items())))
+    if not panels:
+        raise MissingData(f"no E1 robot study with a COMPLETE trial at profile {profile}; "
+                          f"run `make elbo-diversity PROFILE={profile}`")
+    attrs = refs[0].elbo
+    return BandFigure(f"reach goal images: {attrs['images']} per condition (90/10 split), β={attrs['beta']:g}, "
+                      f"z={attrs['latent_dim']}", tuple(panels), ncols=len(panels),
+                      source=_source(profile, refs, notes), xlabel="VAE epoch")

@@ -1,0 +1,48 @@
+"""The one place where a curve's key (a method, an E1 setting or condition) gets its label and colour."""
+
+from __future__ import annotations
+
+from harness.definition import LIMITED_BASELINES, OPTUNA_BEST, TPE_METHODS
+
+LABELS: dict[str, str] = {
+    OPTUNA_BEST["autotune"]: "Optuna + auto-tuning (best ξ)",
+    OPTUNA_BEST["fixed"]: "Optuna, fixed counts (best N_e, N_b, N_θ)",
+    TPE_METHODS["autotune"]: "TPE trials over ξ",
+    TPE_METHODS["fixed"]: "TPE trials over N_e, N_b, N_θ",
+    **{b.name: b.name.replace("-", " ") for b in LIMITED_BASELINES},  # REPORT.md gives their counts
+}
+
+COLORS: dict[str, str] = {
+    OPTUNA_BEST["autotune"]: "tab:green",
+    OPTUNA_BEST["fixed"]: "tab:blue",
+    "limited-exploration": "tab:orange",
+    "limited-buffer": "tab:red",
+    "limited-updates": "tab:purple",
+    # the paper's colours for E1's settings
+    "β=5, z=4": "forestgreen",
+    "β=1, z=4": "blue",
+    "β=1, z=2": "red",
+}
+
+
+LINESTYLES: dict[str, object] = {
+    # The limited baselines share counts with each other and with the best fixed values; dashes keep
+    # a curve visible under another.
+    "limited-exploration": (0, (5, 2)),
+    "limited-buffer": (0, (1, 1.5)),
+    "limited-updates": (0, (5, 1.5, 1, 1.5)),
+}
+
+
+def label(key: str) -> str:
+    """The legend text of a key (the key itself where it is already readable)."""
+    return LABELS.get(key, key)
+
+
+def color(key: str) -> str | None:
+    """The key's colour, or None for matplotlib's next one."""
+    return COLORS.get(key)
+
+
+def linestyle(key: str) -> object:
+    return LINESTYLES.get(key, "-")
