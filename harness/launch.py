@@ -65,6 +65,7 @@ def run_workers(target: StorageTarget, names: list[str], workers: int, threads: 
             time.sleep(POLL_S)
     except KeyboardInterrupt:
         _stop(procs)
+        progress.update()
         progress.close()
         print("interrupted: running trials were requeued; rerun the same command to resume", file=sys.stderr)
         return 130

@@ -9,6 +9,7 @@ from __future__ import annotations
 import fcntl
 import hashlib
 import sqlite3
+import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +31,8 @@ _SQLITE_HEADER = b"SQLite format 3\x00"
 _LOCK_KEY = int.from_bytes(hashlib.sha256(b"rig-autotune claim").digest()[:8], "big", signed=True)
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)  # the progress lines and the workers' lines say it once
+# Heartbeats, their retry callback and fail_stale_trials are experimental in Optuna; relied on knowingly.
+warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
 
 
 @sqlalchemy.event.listens_for(sqlalchemy.engine.Engine, "connect")
@@ -168,7 +171,7 @@ def _check_connects(url: sqlalchemy.engine.URL) -> None:
         with engine.connect():
             pass
     except ModuleNotFoundError as error:
-        raise ValueError(f"cannot use storage {shown}: {error} (pip install psycopg2-binary)") from None
+        raise ValueError(f"cannot use storage {shown}: {error} (pip install 'psycopg[binary]')") from None
     except sqlalchemy.exc.SQLAlchemyError as error:
         raise ValueError(f"cannot connect to storage {shown}: {_first_line(getattr(error, 'orig', error))}") from None
 

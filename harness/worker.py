@@ -32,6 +32,9 @@ POLL_S = 2.0
 """how often a worker with nothing to claim looks again (for a dead worker's trial, or for the end)"""
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
 
+# ask/tell rather than optimize, so that the claim lock covers ask(); _Heartbeat does optimize's part.
+warnings.filterwarnings("ignore", message="Heartbeat of storage is supposed to be used with Study.optimize")
+
 
 @dataclass(frozen=True)
 class _Joined:
@@ -105,27 +108,32 @@ class _Heartbeat:
 
 
 def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int) -> None:
+    """Runs the claimed trial and tells its state; after an interrupt, requeues it and re-raises."""
     trial_id = _trial_id(j, trial)
     start = time.perf_counter()
+    value, state, interrupted = None, TrialState.COMPLETE, False
     with _Heartbeat(j.storage, trial_id, j.plan.heartbeat_s):
         try:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)  # a pending interrupt lands in this try
             value = run_trial(trial, j.plan, target.artifact_store(), threads)
+            line = f"{trial.params}: {value:.4f} in {time.perf_counter() - start:.1f} s"
         except optuna.TrialPruned as pruned:
-            j.study.tell(trial, state=TrialState.PRUNED)
-            print(f"{j.name} trial {trial.number}: {pruned}", flush=True)
+            state, line = TrialState.PRUNED, str(pruned)
         except KeyboardInterrupt:
-            j.study.tell(trial, state=TrialState.FAIL)
+            state, line, interrupted = TrialState.FAIL, "interrupted; requeued", True
+        except Exception as error:  # the objective recorded it; the worker goes on with the next trial
+            state, line = TrialState.FAIL, f"failed: {type(error).__name__}: {error}"
+        finally:
+            signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)  # the tell below is not interrupted
+    try:
+        j.study.tell(trial, value, state=state)
+        if interrupted:
             RetryHeartbeatStaleTrialCallback(max_retry=MAX_RETRIES)(j.study, j.storage.get_trial(trial_id))
-            print(f"{j.name} trial {trial.number}: interrupted; requeued", flush=True)
-            raise
-        except Exception as error:
-            j.study.tell(trial, state=TrialState.FAIL)
-            print(f"{j.name} trial {trial.number} failed: {type(error).__name__}: {error}", flush=True)
-        else:
-            j.study.tell(trial, value)
-            print(f"{j.name} trial {trial.number} {trial.params}: {value:.4f} "
-                  f"in {time.perf_counter() - start:.1f} s", flush=True)
+    except optuna.exceptions.UpdateFinishedTrialError:
+        line = "was failed meanwhile by another worker (its heartbeat came late); its retry runs it again"
+    print(f"{j.name} trial {trial.number} {line}", flush=True)
+    if interrupted:
+        raise KeyboardInterrupt
 
 
 def work(target: StorageTarget, names: list[str], threads: int) -> None:
@@ -158,9 +166,6 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--study", action="append", required=True, help="study name (repeatable)")
     args = parser.parse_args(argv)
     signal.signal(signal.SIGTERM, _raise_interrupt)
-    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)  # fail_stale_trials
-    # ask/tell rather than optimize, so that the claim lock covers ask(); _Heartbeat does optimize's part.
-    warnings.filterwarnings("ignore", message="Heartbeat of storage is supposed to be used with Study.optimize")
     try:
         target = resolve(None, None, args.storage, args.artifacts, must_exist=True)
         work(target, args.study, args.threads)

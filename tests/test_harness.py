@@ -1,0 +1,326 @@
+"""The study harness end to end, on the smoke profile: real worker processes, real SQLite and
+PostgreSQL storages, the real optuna-dashboard."""
+
+import json
+import os
+import signal
+import socket
+import sqlite3
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import optuna
+import pytest
+from optuna.artifacts import FileSystemArtifactStore, download_artifact
+from optuna.trial import TrialState
+
+from harness import objective as objective_module
+from harness import worker
+from harness.definition import load
+from harness.objective import run_trial
+from harness.plan import StudyPlan
+from harness.prepare import prepare_tpe
+from harness.storage import STUDIES_DIR, resolve
+from rig.config import TrainConfig, make_config
+from rig.trainer import NonFiniteLossError
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = make_config("smoke")
+SCALE = SMOKE.n_e / TrainConfig().n_e  # the paper's counts in smoke units
+NAMES = ["nowall-fixed-smoke", "nowall-autotune-smoke"]
+SERIES = ["epoch", "env", "n_e", "n_b", "n_theta", "neg_elbo", "kl", "recon", "image_distance", "goal_distance",
+          "success", "env_steps", "grad_updates", "buffer_size", "buffer_bytes", "wall_s"]
+
+
+def cli(*args, timeout=400):
+    return subprocess.run([sys.executable, "-m", "rig.cli", *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout, cwd=ROOT)
+
+
+def study_of(url, name):
+    return optuna.load_study(study_name=name, storage=url)
+
+
+def sqlite_url(path):
+    return f"sqlite:///{path}"
+
+
+def snapshot(study):
+    return study.user_attrs, [(t.number, t.state, t.params, t.values, t.user_attrs, t.system_attrs,
+                               t.intermediate_values, t.datetime_start, t.datetime_complete)
+                              for t in study.get_trials()]
+
+
+def tree(path):
+    return {str(p.relative_to(path)): p.read_bytes() if p.is_file() else None for p in sorted(Path(path).rglob("*"))
+            if "__pycache__" not in p.parts}
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    """Both TPE studies, 8 trials each, 4 workers, a fresh SQLite database."""
+    db = tmp_path_factory.mktemp("smoke") / "nowall.db"
+    args = ["study", "--env", "nowall", "--mode", "both", "--profile", "smoke", "--trials", 8, "--workers", 4,
+            "--db", db]
+    result = cli(*args)
+    return {"db": db, "url": sqlite_url(db), "args": args, "result": result}
+
+
+def test_four_workers_finish_both_budgets_without_lock_errors(smoke):
+    result = smoke["result"]
+    output = result.stdout + result.stderr
+    assert result.returncode == 0, output[-3000:]
+    assert "locked" not in output.lower()
+    for name in NAMES:
+        trials = study_of(smoke["url"], name).get_trials()
+        assert len(trials) == 8 and all(t.state == TrialState.COMPLETE for t in trials)
+        joined = [line for line in output.splitlines() if f"joined {name} with sampler seed" in line]
+        assert sorted(int(line.rsplit(" ", 1)[1]) for line in joined) == [0, 1, 2, 3]  # a seed per worker
+    assert "took " in result.stderr and "% of trial time" in result.stderr
+
+
+def test_every_trial_records_its_epochs_costs_and_trajectories(smoke):
+    store = FileSystemArtifactStore(f"{smoke['db']}-artifacts")
+    for name, mode in zip(NAMES, ("fixed", "autotune")):
+        study = study_of(smoke["url"], name)
+        seeds = set()
+        for t in study.get_trials():
+            attrs, config = t.user_attrs, t.user_attrs["config"]
+            series, cost = attrs["series"], attrs["cost"]
+            assert attrs["method"] == f"tpe-{mode}" and attrs["mode"] == mode == config["mode"]
+            assert attrs["seed"] == config["seed"] == t.number
+            seeds.add(attrs["seed"])
+            assert config["threads"] == 1  # 4 workers on 2 cores
+            assert config["profile"] == "smoke" and config["env"] == "nowall"
+            assert all(len(series[key]) == SMOKE.epochs for key in SERIES)
+            assert series["epoch"] == list(range(SMOKE.epochs))
+            # Intermediate values are the per-epoch image distances; the value is the mean of the last 3.
+            assert t.intermediate_values == dict(enumerate(series["image_distance"]))
+            assert t.value == pytest.approx(np.mean(series["image_distance"][-3:]))
+            if mode == "fixed":
+                expected = {"n_e": max(1, round(t.params["N_e"] * SCALE)),
+                            "n_b": max(50, round(t.params["N_b"] * SCALE)),
+                            "n_theta": max(1, round(t.params["N_theta"] * SCALE))}
+                for key, value in expected.items():
+                    assert config[key] == value and series[key] == [value] * SMOKE.epochs
+            else:
+                assert config["xi"] == t.params["xi"]
+                for epoch in range(1, SMOKE.epochs):  # the rule, from the previous epoch's -ELBO
+                    n = int(config["xi"] * series["neg_elbo"][epoch - 1])
+                    assert series["n_e"][epoch] == series["n_theta"][epoch] == min(max(n, SMOKE.n_min), SMOKE.n_max)
+            assert cost["env_steps"] == sum(series["n_e"]) == series["env_steps"][-1]
+            assert cost["grad_updates"] == sum(series["n_theta"]) == series["grad_updates"][-1]
+            assert cost["peak_buffer_transitions"] == max(series["buffer_size"])
+            assert cost["mean_buffer_transitions"] == pytest.approx(np.mean(series["buffer_size"]))
+            assert cost["peak_buffer_bytes"] == max(series["buffer_bytes"])
+            assert cost["mean_buffer_bytes"] == pytest.approx(np.mean(series["buffer_bytes"]))
+            assert cost["wall_s"] >= sum(series["wall_s"]) and cost["cpu_s"] > 0
+            [meta] = optuna.artifacts.get_all_artifact_meta(t, storage=study._storage)
+            assert meta.filename == "trajectories.npz" and meta.artifact_id == attrs["trajectories_artifact"]
+            path = Path(smoke["db"]).parent / f"{name}-{t.number}.npz"
+            download_artifact(artifact_store=store, artifact_id=meta.artifact_id, file_path=str(path))
+            with np.load(path) as trajectories:
+                assert trajectories["positions"].shape == (SMOKE.epochs, SMOKE.eval_episodes,
+                                                           SMOKE.max_path_length + 1, 2)
+                assert trajectories["goal_positions"].shape == (SMOKE.epochs, SMOKE.eval_episodes, 2)
+        assert len(seeds) == 8
+
+
+def test_rerunning_the_same_command_adds_and_changes_nothing(smoke):
+    before = [snapshot(study_of(smoke["url"], name)) for name in NAMES]
+    result = cli(*smoke["args"])
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "joined" not in result.stderr  # no worker was started
+    assert [snapshot(study_of(smoke["url"], name)) for name in NAMES] == before
+
+
+def test_optuna_dashboard_serves_the_studies(smoke):
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    server = subprocess.Popen([sys.executable, "-m", "rig.cli", "dashboard", "--db", str(smoke["db"]), "--port",
+                               str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
+    try:
+        summaries = None
+        for _ in range(120):
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/studies", timeout=5) as response:
+                    summaries = json.load(response)["study_summaries"]
+                break
+            except OSError:
+                time.sleep(0.5)
+        assert summaries is not None, "optuna-dashboard did not answer"
+        ids = {s["study_name"]: s["study_id"] for s in summaries}
+        for name in NAMES:
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/studies/{ids[name]}?after=0", timeout=30) as r:
+                served = json.load(r)["trials"]
+            stored = study_of(smoke["url"], name).get_trials()
+            assert [(t["number"], t["state"], t["values"]) for t in served] == \
+                   [(t.number, "Complete", t.values) for t in stored]
+    finally:
+        server.terminate()
+        server.wait(30)
+
+
+def test_confirm_runs_the_best_values_and_the_baselines_per_seed(smoke):
+    result = cli("confirm", "--env", "nowall", "--profile", "smoke", "--seeds", 1, "--workers", 4, "--db", smoke["db"])
+    assert result.returncode == 0, result.stderr[-3000:]
+    confirm = study_of(smoke["url"], "nowall-confirm-smoke")
+    runs = {t.user_attrs["method"]: t for t in confirm.get_trials()}
+    assert len(confirm.get_trials()) == 5 and all(t.state == TrialState.COMPLETE for t in runs.values())
+    assert {t.user_attrs["seed"] for t in runs.values()} == {1000}
+    assert runs["optuna-best-fixed"].params == study_of(smoke["url"], NAMES[0]).best_trial.params
+    assert runs["optuna-best-xi"].params == study_of(smoke["url"], NAMES[1]).best_trial.params
+    assert runs["optuna-best-xi"].user_attrs["config"]["mode"] == "autotune"
+    limited = {name: runs[name].user_attrs["config"] for name in
+               ("limited-exploration", "limited-buffer", "limited-updates")}
+    assert [(c["n_e"], c["n_b"], c["n_theta"]) for c in limited.values()] == \
+           [(2, 5000, 100), (100, 50, 100), (100, 5000, 2)]  # the paper's counts over 60, N_b >= 50
+    before = snapshot(confirm)
+    again = cli("confirm", "--env", "nowall", "--profile", "smoke", "--seeds", 1, "--db", smoke["db"])
+    assert again.returncode == 0 and snapshot(study_of(smoke["url"], "nowall-confirm-smoke")) == before
+
+
+def test_a_worker_killed_mid_trial_is_retried_and_the_budget_still_met(tmp_path):
+    db = tmp_path / "kill.db"
+    parent = subprocess.Popen([sys.executable, "-m", "rig.cli", "study", "--env", "nowall", "--mode", "autotune",
+                               "--profile", "smoke", "--trials", "8", "--workers", "4", "--heartbeat", "2",
+                               "--db", str(db)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                              cwd=ROOT)
+    victim = None
+    deadline = time.monotonic() + 240
+    while victim is None and time.monotonic() < deadline and parent.poll() is None:
+        time.sleep(0.1)
+        if db.exists():
+            try:
+                trials = study_of(sqlite_url(db), "nowall-autotune-smoke").get_trials(states=(TrialState.RUNNING,))
+            except KeyError:  # the study is not created yet
+                continue
+            # Mid-trial: its first epoch is reported and two more are to come.
+            victim = next((t for t in trials if len(t.intermediate_values) == 1 and "worker" in t.user_attrs), None)
+    assert victim is not None, "no trial was seen running"
+    os.kill(int(victim.user_attrs["worker"].rsplit(":", 1)[1]), signal.SIGKILL)
+    output, _ = parent.communicate(timeout=300)
+    assert parent.returncode == 0, output[-3000:]
+    assert "killed by SIGKILL" in output
+    trials = study_of(sqlite_url(db), "nowall-autotune-smoke").get_trials()
+    assert sum(t.state == TrialState.COMPLETE for t in trials) == 8
+    assert [t.number for t in trials if t.state == TrialState.FAIL] == [victim.number]
+    [retry] = [t for t in trials if t.system_attrs.get("failed_trial") == victim.number]
+    assert retry.state == TrialState.COMPLETE
+    assert retry.params == victim.params and retry.user_attrs["seed"] == victim.user_attrs["seed"]
+
+
+@pytest.fixture(scope="module")
+def postgres_url():
+    """A fresh database on a PostgreSQL server on 127.0.0.1 (scripts/start-postgres.sh installs and starts
+    one; .ci/run does the same)."""
+    import sqlalchemy
+
+    try:
+        started = subprocess.run(["bash", str(ROOT / "scripts" / "start-postgres.sh")], capture_output=True,
+                                 text=True, timeout=900)
+    except subprocess.TimeoutExpired:
+        pytest.skip("PostgreSQL could not be installed in 15 minutes")
+    if started.returncode != 0:
+        pytest.skip(f"cannot start PostgreSQL: {(started.stderr.strip().splitlines() or ['?'])[-1]}")
+    server = started.stdout.strip()
+    name = f"rig_test_{os.getpid()}"
+    admin = sqlalchemy.create_engine(server, isolation_level="AUTOCOMMIT")
+    with admin.connect() as connection:
+        connection.execute(sqlalchemy.text(f"DROP DATABASE IF EXISTS {name}"))
+        connection.execute(sqlalchemy.text(f"CREATE DATABASE {name}"))
+    yield server.rsplit("/", 1)[0] + "/" + name
+    with admin.connect() as connection:
+        connection.execute(sqlalchemy.text(f"DROP DATABASE IF EXISTS {name} WITH (FORCE)"))
+    admin.dispose()
+
+
+def test_the_smoke_study_on_postgresql(postgres_url, tmp_path):
+    result = cli("study", "--env", "nowall", "--mode", "fixed", "--profile", "smoke", "--trials", 8, "--workers", 2,
+                 "--storage", postgres_url, "--artifacts", tmp_path / "artifacts")
+    assert result.returncode == 0, result.stderr[-3000:]
+    trials = study_of(postgres_url, NAMES[0]).get_trials()
+    assert len(trials) == 8 and all(t.state == TrialState.COMPLETE for t in trials)
+    for t in trials:
+        assert {"method", "mode", "seed", "config", "series", "cost", "trajectories_artifact"} <= set(t.user_attrs)
+        assert len(t.intermediate_values) == SMOKE.epochs
+        assert (tmp_path / "artifacts" / t.user_attrs["trajectories_artifact"]).is_file()
+
+
+def _not_sqlite(path):
+    path.write_text("just some notes\n")
+
+
+def _other_sqlite(path):
+    with sqlite3.connect(path) as connection:
+        connection.execute("CREATE TABLE notes (text TEXT)")
+
+
+@pytest.mark.parametrize("args, prepare, message", [
+    (["study", "--env", "nosuch", "--db", "{tmp}/a.db"], None, "unknown env 'nosuch'"),
+    (["study", "--env", "multicolor", "--db", "{tmp}/a.db"], None, "no study definition for env 'multicolor'"),
+    (["study", "--trials", "0", "--db", "{tmp}/a.db"], None, "argument --trials: must be >= 1, got 0"),
+    (["study", "--db", "{tmp}/folder"], lambda p: p.mkdir(), "is a directory"),
+    (["study", "--db", "{tmp}/folder"], _not_sqlite, "is not a SQLite database"),
+    (["study", "--db", "{tmp}/folder"], _other_sqlite, "is a SQLite database but not an Optuna storage"),
+    (["study", "--storage", "postgresql://rig:secret@127.0.0.1:1/rig"], None, "cannot connect to storage"),
+    (["study", "--db", "{tmp}/no/such/folder.db"], None, "does not exist"),
+    (["confirm", "--profile", "smoke", "--db", "{tmp}/a.db"], None, "does not exist; run `rig-autotune study` first"),
+    (["worker", "--study", "nowall-fixed-quick", "--db", "{tmp}/folder"], _other_sqlite, "not an Optuna storage"),
+])
+def test_bad_input_is_one_line_exit_2_and_changes_nothing(tmp_path, args, prepare, message):
+    if prepare is not None:
+        prepare(tmp_path / "folder")
+    before, studies_before = tree(tmp_path), tree(STUDIES_DIR)
+    result = cli(*[arg.format(tmp=tmp_path) for arg in args], timeout=60)
+    assert result.returncode == 2
+    assert message in result.stderr and len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert "secret" not in result.stderr
+    assert tree(tmp_path) == before and tree(STUDIES_DIR) == studies_before
+
+
+def test_bad_input_on_an_existing_storage_changes_nothing(smoke):
+    before = [snapshot(study_of(smoke["url"], name)) for name in NAMES]
+    for args, message in [(["worker", "--study", "nosuch", "--db", smoke["db"]], "no study 'nosuch'"),
+                          (["confirm", "--profile", "quick", "--db", smoke["db"]], "no study nowall-fixed-quick")]:
+        result = cli(*args, timeout=60)
+        assert result.returncode == 2 and message in result.stderr
+        assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert [snapshot(study_of(smoke["url"], name)) for name in NAMES] == before
+    assert optuna.get_all_study_names(smoke["url"]).count("nowall-confirm-quick") == 0
+
+
+def test_the_trial_callback_honours_a_pruner(tmp_path):
+    plan = StudyPlan.create(load("nowall"), "tpe", "autotune", "smoke", budget=1, heartbeat_s=30)
+    study = optuna.create_study(pruner=optuna.pruners.ThresholdPruner(upper=0.0))  # every distance is > 0
+    study.optimize(lambda trial: run_trial(trial, plan, FileSystemArtifactStore(str(tmp_path)), threads=1), n_trials=1)
+    [trial] = study.trials
+    assert trial.state == TrialState.PRUNED and list(trial.intermediate_values) == [0]
+    assert trial.user_attrs["series"]["epoch"] == [0] and "error" not in trial.user_attrs
+    assert (tmp_path / trial.user_attrs["trajectories_artifact"]).is_file()
+
+
+def test_a_trial_that_raises_is_failed_with_its_reason_and_the_worker_goes_on(tmp_path, monkeypatch):
+    real_train = objective_module.train
+
+    def nan_at_epoch_1(config, callback):
+        def failing(stats):
+            callback(stats)
+            if stats.epoch == 1:
+                raise NonFiniteLossError("epoch 1: the Q loss is nan")
+        return real_train(config, failing)
+
+    monkeypatch.setattr(objective_module, "train", nan_at_epoch_1)
+    target = resolve("nowall", str(tmp_path / "nan.db"), None, None, must_exist=False)
+    [name] = prepare_tpe(target, load("nowall"), ["fixed"], "smoke", budget=2, heartbeat_s=30)
+    worker.work(target, [name], threads=1)  # returns: every trial failing ends the study
+    trials = study_of(target.url, name).get_trials()
+    assert [t.state for t in trials] == [TrialState.FAIL, TrialState.FAIL]  # the second ran after the first failed
+    for t in trials:
+        assert t.user_attrs["error"] == "NonFiniteLossError: epoch 1: the Q loss is nan"
+        assert t.user_attrs["series"]["epoch"] == [0, 1] and list(t.intermediate_values) == [0, 1]
