@@ -48,3 +48,30 @@ elbo-diversity: venv system-deps
 DB ?=
 report: venv
 	$(PY) -m reports --profile $(PROFILE) $(if $(DB),--db $(DB))
+
+# Experiment E2, the Optuna studies (harness/, studies/ENV.py): ENV's TPE studies (MODE both, fixed or
+# autotune), TRIALS COMPLETE trials each (default: the definition's 40) shared by WORKERS processes, in
+# DB (default studies/ENV.db) or STORAGE (a SQLAlchemy URL, e.g. postgresql://user:pw@host/db). Reruns
+# resume and never pass the budget. `worker` joins STUDY (names, space-separated) from another machine;
+# `confirm` runs the confirmation study once both TPE studies are done; `dashboard` serves optuna-dashboard
+# on 127.0.0.1:PORT.
+MODE    ?= both
+WORKERS ?= 4
+TRIALS  ?=
+STORAGE ?=
+STUDY   ?=
+PORT    ?= 8080
+WHERE    = $(if $(DB),--db '$(DB)') $(if $(STORAGE),--storage '$(STORAGE)')
+.PHONY: study worker confirm dashboard
+study: venv system-deps
+	$(VENV)/bin/rig-autotune study --env $(ENV) --mode $(MODE) --profile $(PROFILE) --workers $(WORKERS) \
+		$(if $(TRIALS),--trials $(TRIALS)) $(WHERE)
+
+worker: venv system-deps
+	$(VENV)/bin/rig-autotune worker $(foreach s,$(STUDY),--study $(s)) --workers $(WORKERS) $(WHERE)
+
+confirm: venv system-deps
+	$(VENV)/bin/rig-autotune confirm --env $(ENV) --profile $(PROFILE) --workers $(WORKERS) $(WHERE)
+
+dashboard: venv
+	$(VENV)/bin/rig-autotune dashboard --env $(ENV) --port $(PORT) $(WHERE)

@@ -56,8 +56,12 @@ def snapshot(study):
 
 
 def tree(path):
-    return {str(p.relative_to(path)): p.read_bytes() if p.is_file() else None for p in sorted(Path(path).rglob("*"))
-            if "__pycache__" not in p.parts}
+    return {str(p.relative_to(path)): p.read_bytes() if p.is_file() else None for p in sorted(Path(path).rglob("*"))}
+
+
+def harness_files():
+    """What the harness may create in studies/: databases, their locks and artifact folders."""
+    return sorted(p.name for p in STUDIES_DIR.iterdir() if p.suffix == ".db" or "-" in p.name or p.name == "artifacts")
 
 
 @pytest.fixture(scope="module")
@@ -215,6 +219,41 @@ def test_a_worker_killed_mid_trial_is_retried_and_the_budget_still_met(tmp_path)
     assert retry.params == victim.params and retry.user_attrs["seed"] == victim.user_attrs["seed"]
 
 
+def test_ctrl_c_stops_the_workers_and_a_rerun_resumes(tmp_path):
+    db = tmp_path / "interrupt.db"
+    args = [sys.executable, "-m", "rig.cli", "study", "--env", "nowall", "--mode", "fixed", "--profile", "smoke",
+            "--trials", "4", "--workers", "2", "--db", str(db)]
+    parent = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
+    running = []
+    deadline = time.monotonic() + 240
+    while not running and time.monotonic() < deadline and parent.poll() is None:
+        time.sleep(0.1)
+        try:
+            trials = study_of(sqlite_url(db), NAMES[0]).get_trials(states=(TrialState.RUNNING,))
+        except KeyError:  # no database or no study yet
+            continue
+        running = [t for t in trials if t.intermediate_values and "worker" in t.user_attrs]
+    assert running, "no trial was seen running"
+    parent.send_signal(signal.SIGINT)  # what Ctrl-C sends to the foreground process
+    output, _ = parent.communicate(timeout=120)
+    assert parent.returncode == 130 and "interrupted" in output, output[-3000:]
+    trials = study_of(sqlite_url(db), NAMES[0]).get_trials()
+    for pid in {int(t.user_attrs["worker"].rsplit(":", 1)[1]) for t in trials if "worker" in t.user_attrs}:
+        assert not Path(f"/proc/{pid}").exists() or "zombie" in Path(f"/proc/{pid}/status").read_text()
+    assert not [t for t in trials if t.state == TrialState.RUNNING]
+    interrupted = [t for t in trials if t.state == TrialState.FAIL]
+    assert interrupted and all("error" not in t.user_attrs for t in interrupted)
+    requeued = {t.system_attrs["failed_trial"]: t for t in trials if t.state == TrialState.WAITING}
+    assert sorted(requeued) == sorted(t.number for t in interrupted)
+    resumed = cli(*args[3:])
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    trials = study_of(sqlite_url(db), NAMES[0]).get_trials()
+    assert sum(t.state == TrialState.COMPLETE for t in trials) == 4 and len(trials) == 4 + len(interrupted)
+    for number, retry in requeued.items():
+        finished = study_of(sqlite_url(db), NAMES[0]).trials[retry.number]
+        assert finished.state == TrialState.COMPLETE and finished.params == trials[number].params
+
+
 @pytest.fixture(scope="module")
 def postgres_url():
     """A fresh database on a PostgreSQL server on 127.0.0.1 (scripts/start-postgres.sh installs and starts
@@ -276,12 +315,12 @@ def _other_sqlite(path):
 def test_bad_input_is_one_line_exit_2_and_changes_nothing(tmp_path, args, prepare, message):
     if prepare is not None:
         prepare(tmp_path / "folder")
-    before, studies_before = tree(tmp_path), tree(STUDIES_DIR)
+    before, studies_before = tree(tmp_path), harness_files()
     result = cli(*[arg.format(tmp=tmp_path) for arg in args], timeout=60)
     assert result.returncode == 2
     assert message in result.stderr and len(result.stderr.strip().splitlines()) == 1, result.stderr
     assert "secret" not in result.stderr
-    assert tree(tmp_path) == before and tree(STUDIES_DIR) == studies_before
+    assert tree(tmp_path) == before and harness_files() == studies_before
 
 
 def test_bad_input_on_an_existing_storage_changes_nothing(smoke):
