@@ -400,6 +400,8 @@ def main(argv: list[str] | None = None) -> None:
         print(f"E1 at profile {args.profile}: {profile}", file=sys.stderr)
         if args.part in ("all", "classes"):
             dataset = load_dataset(args.dataset, args.data_root)
+            if dataset.key != args.dataset:
+                print(f"--dataset {args.dataset}: no torchvision files of it under {args.data_root}", file=sys.stderr)
             print(f"data: {dataset.description}", file=sys.stderr)
             run_classes_study(url, dataset, args.profile, log=lambda line: print(line, file=sys.stderr))
         if args.part in ("all", "robot"):

@@ -71,8 +71,8 @@ def _band_runs(data: BandFigure) -> list[str]:
     lines: dict[str, list[str]] = {}
     for panel in data.panels:
         if panel.bands and panel.legend:
-            lines.setdefault(", ".join(f"{label(b.key)} {b.runs}" for b in panel.bands), []).append(panel.title)
-    return [f"{', '.join(titles)}: {curves}" for curves, titles in lines.items()]
+            lines.setdefault("; ".join(f"{label(b.key)} ({b.runs})" for b in panel.bands), []).append(panel.title)
+    return [f"{' | '.join(titles)}: {curves}" for curves, titles in lines.items()]
 
 
 def _missing(title: str, reproduces: str, error: MissingData) -> Section:
@@ -121,7 +121,7 @@ def _stat(stat, digits: int = 0) -> str:
 
 def totals_markdown(table: TotalsTable) -> str:
     lines = ["Mean ± std over each method's confirmation runs of the totals the harness recorded per run.", "",
-             _provenance(table.source, [f"{env}: " + ", ".join(f"{label(r.method)} {r.runs}" for r in table.rows
+             _provenance(table.source, [f"{env}: " + "; ".join(f"{label(r.method)} ({r.runs})" for r in table.rows
                                                                if r.env == env)
                                         for env in dict.fromkeys(r.env for r in table.rows)]), "",
              "| env | method | runs | env steps | gradient updates | peak buffer (transitions) "
@@ -197,12 +197,31 @@ def coverage_sections(catalog: Catalog, profile: str, out: Path) -> list[Section
             sections.append(_missing(title, reproduces, error))
             continue
         files = _save(draw_coverage(data), out, f"coverage-{env}")
-        runs = [", ".join(f"{label(c.method)} seed {c.seed}" for c in data.cells[:len(data.methods)])
+        runs = ["; ".join(f"{label(c.method)} (seed {c.seed})" for c in data.cells[:len(data.methods)])
                 + " (one run per method, its lowest seed)"]
         sections.append(Section(title, f"Reproduces {reproduces}. Epochs {', '.join(map(str, data.epochs))} are the "
                                        f"paper's 20 and 40 of 50, scaled to the run's length.\n\n"
                                        f"{_provenance(data.source, runs)}\n\n{_image(files, title)}", files))
     return sections
+
+
+def classes_markdown(data: BandFigure) -> str:
+    """-beta-ELBO at the end of the first {0, 1} stage, of the {0..9} stage and of the run, per setting."""
+    classes = data.panels[0].bands[0].mean
+    first_end = classes.index(classes[0] + 1) - 1 if classes[0] + 1 in classes else 0
+    peak_end = len(classes) - 1 - classes[::-1].index(max(classes))
+    lines = ["| setting | runs | −β-ELBO, {0, 1} (first stage) | −β-ELBO, {0..9} | −β-ELBO, {0, 1} (last stage) |",
+             "| --- | ---: | ---: | ---: | ---: |"]
+    for band in data.panels[1].bands:
+        cells = " | ".join(f"{band.mean[i]:.1f} ± {band.std[i]:.1f}" for i in (first_end, peak_end, len(classes) - 1))
+        lines.append(f"| {label(band.key)} | {band.runs} | {cells} |")
+    return "At the last epoch of a stage (mean ± std over seeds):\n\n" + "\n".join(lines)
+
+
+def robot_markdown(data: BandFigure) -> str:
+    lines = ["| condition | runs | test −β-ELBO after the last epoch |", "| --- | ---: | ---: |"]
+    lines += [f"| {label(b.key)} | {b.runs} | {b.mean[-1]:.1f} ± {b.std[-1]:.1f} |" for p in data.panels for b in p.bands]
+    return "\n".join(lines)
 
 
 def elbo_sections(catalog: Catalog, profile: str, out: Path) -> list[Section]:
@@ -213,15 +232,18 @@ def elbo_sections(catalog: Catalog, profile: str, out: Path) -> list[Section]:
     try:
         for data in gather_elbo_classes(catalog, profile):
             study = data.source.studies[0][1]
-            sections.append(_band_section(f"{title}: {study}", reproduces, data, out, study, extra))
+            section = _band_section(f"{title}: {study}", reproduces, data, out, study, extra)
+            sections.append(Section(section.title, f"{section.text}\n\n{classes_markdown(data)}", section.files))
     except MissingData as error:
         sections.append(_missing(title, reproduces, error))
     title = "ELBO against diversity: reach (E1)"
     reproduces = ("paper Fig. 3 (`fig:explain_elbo_on_RIG`), panels (a) Sim:Angles and (b) Sim:Workspace "
                   "(panel (c) is the real robot)")
     try:
-        sections.append(_band_section(title, reproduces, gather_elbo_robot(catalog, profile), out, "elbo-robot",
-                                      " Test −β-ELBO of the VAE on held-out goal images after each epoch."))
+        data = gather_elbo_robot(catalog, profile)
+        section = _band_section(title, reproduces, data, out, "elbo-robot",
+                                " Test −β-ELBO of the VAE on held-out goal images after each epoch.")
+        sections.append(Section(title, f"{section.text}\n\n{robot_markdown(data)}", section.files))
     except MissingData as error:
         sections.append(_missing(title, reproduces, error))
     return sections
@@ -313,7 +335,9 @@ def main(argv: list[str] | None = None) -> None:
                         help="the profile whose studies are reported (default: quick)")
     parser.add_argument("--out", type=Path, default=REPORTS_DIR, help="writes OUT/REPORT.md and OUT/figures/")
     args = parser.parse_args(argv)
-    dbs = args.db if args.db is not None else sorted(str(p) for p in STUDIES_DIR.glob("*.db"))
+    here = Path.cwd()
+    dbs = args.db if args.db is not None else sorted(  # shown relative to where make runs
+        str(p.relative_to(here) if p.is_relative_to(here) else p) for p in STUDIES_DIR.glob("*.db"))
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     start = time.perf_counter()
     sections = build(dbs, args.profile, args.out)

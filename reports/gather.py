@@ -428,7 +428,8 @@ def gather_elbo_robot(catalog: Catalog, profile: str) -> BandFigure:
         groups: dict[str, list[Run]] = {}
         for run in sorted(runs, key=lambda r: r.params[variable]):
             groups.setdefault(robot_key(variable, run.params[variable]), []).append(run)
-        panels.append(Panel(titles[variable], "test −β-ELBO", tuple(band(k, rs, "neg_elbo") for k, rs in groups.items())))
+        panels.append(Panel(titles[variable], "test −β-ELBO", tuple(band(k, rs, "neg_elbo") for k, rs in groups.items()),
+                            log=True))  # the first epochs are ten times the converged values
     if not panels:
         raise MissingData(f"no E1 robot study with a COMPLETE trial at profile {profile}; "
                           f"run `make elbo-diversity PROFILE={profile}`")
