@@ -31,9 +31,10 @@ from rig.trainer import EpochStats, train
 TRAJECTORIES = "trajectories.npz"
 
 
-def trial_config(trial: optuna.Trial, plan: StudyPlan, threads: int) -> TrainConfig:
-    """Planned runs (confirm, retries) carry method, mode, seed and their parameters; a new TPE trial
-    samples its parameters and trains with seed plan.seed + its number."""
+def _configure(trial: optuna.Trial, plan: StudyPlan, threads: int) -> TrainConfig:
+    """The trial's config, with method, mode and seed recorded. Planned runs (confirm, retries) carry
+    method, mode, seed and their parameters; a new TPE trial samples its parameters and trains with
+    seed plan.seed + its number."""
     mode = trial.user_attrs.get("mode", plan.mode)
     seed = trial.user_attrs.get("seed", plan.seed + trial.number)
     trial.set_user_attr("method", trial.user_attrs.get("method", TPE_METHODS.get(plan.mode)))
@@ -51,7 +52,7 @@ def trial_config(trial: optuna.Trial, plan: StudyPlan, threads: int) -> TrainCon
 
 
 def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifactStore, threads: int) -> float:
-    config = trial_config(trial, plan, threads)
+    config = _configure(trial, plan, threads)
     trial.set_user_attr("config", dataclasses.asdict(config))
     trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
     recorder = _Recorder(trial)

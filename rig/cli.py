@@ -115,7 +115,8 @@ def _positive(text: str) -> int:
 
 def _add_storage_args(p, default: str) -> None:
     p.add_argument("--db", help=f"SQLite database file (default: {default})")
-    p.add_argument("--storage", help="any SQLAlchemy URL instead of --db, e.g. postgresql://user:pw@host/db")
+    p.add_argument("--storage", help="a SQLAlchemy URL instead of --db: postgresql://user:pw@host/db (workers on "
+                                     "many machines) or sqlite:///path")
     p.add_argument("--artifacts", help="folder of the trials' trajectories (default: DB-artifacts next to the "
                                        "SQLite file, else studies/artifacts)")
 

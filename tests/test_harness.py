@@ -260,13 +260,15 @@ def postgres_url():
     one; .ci/run does the same)."""
     import sqlalchemy
 
+    # CI installs it, so there a server that does not start is a failure, not a skip.
+    give_up = pytest.fail if os.environ.get("CI") else pytest.skip
     try:
         started = subprocess.run(["bash", str(ROOT / "scripts" / "start-postgres.sh")], capture_output=True,
                                  text=True, timeout=900)
     except subprocess.TimeoutExpired:
-        pytest.skip("PostgreSQL could not be installed in 15 minutes")
+        give_up("PostgreSQL could not be installed in 15 minutes")
     if started.returncode != 0:
-        pytest.skip(f"cannot start PostgreSQL: {(started.stderr.strip().splitlines() or ['?'])[-1]}")
+        give_up(f"cannot start PostgreSQL: {(started.stderr.strip().splitlines() or ['?'])[-1]}")
     server = started.stdout.strip()
     name = f"rig_test_{os.getpid()}"
     admin = sqlalchemy.create_engine(server, isolation_level="AUTOCOMMIT")
