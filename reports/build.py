@@ -72,7 +72,7 @@ def _band_runs(data: BandFigure) -> list[str]:
     for panel in data.panels:
         if panel.bands and panel.legend:
             lines.setdefault("; ".join(f"{label(b.key)} ({b.runs})" for b in panel.bands), []).append(panel.title)
-    return [f"{' | '.join(titles)}: {curves}" for curves, titles in lines.items()]
+    return [f"{', '.join(titles)} — {curves}" for curves, titles in lines.items()]
 
 
 def _missing(title: str, reproduces: str, error: MissingData) -> Section:
@@ -121,7 +121,7 @@ def _stat(stat, digits: int = 0) -> str:
 
 def totals_markdown(table: TotalsTable) -> str:
     lines = ["Mean ± std over each method's confirmation runs of the totals the harness recorded per run.", "",
-             _provenance(table.source, [f"{env}: " + "; ".join(f"{label(r.method)} ({r.runs})" for r in table.rows
+             _provenance(table.source, [f"{env} — " + "; ".join(f"{label(r.method)} ({r.runs})" for r in table.rows
                                                                if r.env == env)
                                         for env in dict.fromkeys(r.env for r in table.rows)]), "",
              "| env | method | runs | env steps | gradient updates | peak buffer (transitions) "

@@ -260,7 +260,7 @@ def test_python_m_reports_writes_every_file_report_md_lists(dbs, tmp_path):
     # each figure names its paper figure, its DB and studies, its profile and its runs
     assert "paper Fig. 4 (`fig:ablation`)" in report and "paper Fig. 2 (`fig:explain_kl_change`)" in report
     assert f"`{dbs['nowall']}`: `nowall-confirm-smoke`" in report and "- Profile: `smoke`" in report
-    assert f"nowall: {label('optuna-best-xi')} ({SEEDS}); {label('optuna-best-fixed')} ({SEEDS})" in report
+    assert f"- Runs: nowall — {label('optuna-best-xi')} ({SEEDS}); {label('optuna-best-fixed')} ({SEEDS})" in report
     # what these DBs lack is a note, not a crash: push's coverage and the robot curriculum
     assert re.search(r"## Coverage: push \(E3\)\n\n.*\n\n\*\*Not drawn:\*\* no confirmation study "
                      r"`push-confirm-smoke`", report)
