@@ -20,6 +20,8 @@ TPE_METHODS: dict[Mode, str] = {"fixed": "tpe-fixed", "autotune": "tpe-autotune"
 """the method user attribute of the trials of the two TPE studies"""
 OPTUNA_BEST = {"fixed": "optuna-best-fixed", "autotune": "optuna-best-xi"}
 """the confirmation runs of each TPE study's best trial"""
+GIVEN = {"fixed": "given-fixed", "autotune": "given-xi"}
+"""the confirmation runs of a definition's given values (`StudyDefinition.given`)"""
 
 
 @dataclass(frozen=True)
@@ -87,6 +89,9 @@ class StudyDefinition:
     """TPE trial k trains with seed + k; worker j's sampler is seeded with seed + j"""
     baselines: tuple[Baseline, ...] = LIMITED_BASELINES
     """fixed-count methods of the confirmation runs"""
+    given: PaperResult | None = None
+    """values the confirmation runs take instead of the TPE studies' best, which then need not exist
+    (the curricula of E4 compare the paper's xi with fixed counts)"""
     confirm_seeds: tuple[int, ...] = tuple(range(1000, 1010))
     """seeds of the confirmation runs: fresh ones, so that the best values are not confirmed on the
     very seeds that selected them"""
@@ -101,14 +106,15 @@ class StudyDefinition:
 
 
 def load(env: str) -> StudyDefinition:
-    """`STUDY` of studies/<env>.py; ValueError naming the available ones."""
-    available = sorted(m.name for m in pkgutil.iter_modules(studies.__path__))
+    """`STUDY` of studies/<env>.py (hyphens as underscores); ValueError naming the available ones."""
+    module = env.replace("-", "_")
+    available = sorted(m.name.replace("_", "-") for m in pkgutil.iter_modules(studies.__path__))
     if env not in available:
-        raise ValueError(f"no study definition for env {env!r} (studies/{env}.py); "
+        raise ValueError(f"no study definition for env {env!r} (studies/{module}.py); "
                          f"defined: {', '.join(available)}")
-    definition = importlib.import_module(f"studies.{env}").STUDY
+    definition = importlib.import_module(f"studies.{module}").STUDY
     if definition.env != env:
-        raise ValueError(f"studies/{env}.py defines env {definition.env!r}; it must define {env!r}")
+        raise ValueError(f"studies/{module}.py defines env {definition.env!r}; it must define {env!r}")
     return definition
 
 

@@ -13,7 +13,7 @@ import dataclasses
 import optuna
 from optuna.trial import TrialState
 
-from harness.definition import OPTUNA_BEST, Counts, Mode, StudyDefinition
+from harness.definition import GIVEN, OPTUNA_BEST, Counts, Mode, StudyDefinition
 from harness.plan import PLAN_ATTR, StudyPlan, Tally, study_name
 from harness.storage import StorageTarget, load_study
 
@@ -39,11 +39,17 @@ def prepare_tpe(target: StorageTarget, definition: StudyDefinition, modes: list[
 def prepare_confirm(target: StorageTarget, definition: StudyDefinition, profile: str, seeds: int,
                     heartbeat_s: int) -> str:
     """The confirmation study's name, with every planned run enqueued: for each seed, the best values of
-    both TPE studies and each limited baseline. The TPE studies must have reached their budgets."""
+    both TPE studies (which must have reached their budgets) or the definition's given values, and each
+    limited baseline."""
     storage = target.open()
-    best = {mode: _best_params(storage, study_name(definition.env, mode, profile), definition, profile)
-            for mode in ("fixed", "autotune")}
-    methods = [(OPTUNA_BEST["fixed"], "fixed", best["fixed"]), (OPTUNA_BEST["autotune"], "autotune", best["autotune"])]
+    if definition.given is not None:
+        names = GIVEN
+        values = {"fixed": _params(definition.given.counts), "autotune": {"xi": definition.given.xi}}
+    else:
+        names = OPTUNA_BEST
+        values = {mode: _best_params(storage, study_name(definition.env, mode, profile), definition, profile)
+                  for mode in ("fixed", "autotune")}
+    methods = [(names[mode], mode, values[mode]) for mode in ("fixed", "autotune")]
     methods += [(b.name, "fixed", _params(b.counts)) for b in definition.baselines]
     runs = [{"method": method, "mode": mode, "seed": seed, "params": params}
             for seed in definition.confirm_seeds[:seeds] for method, mode, params in methods]

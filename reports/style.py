@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-from harness.definition import LIMITED_BASELINES, OPTUNA_BEST, TPE_METHODS
+from harness.definition import GIVEN, LIMITED_BASELINES, OPTUNA_BEST, TPE_METHODS
 
 LABELS: dict[str, str] = {
     OPTUNA_BEST["autotune"]: "Optuna + auto-tuning (best ξ)",
     OPTUNA_BEST["fixed"]: "Optuna, fixed counts (best N_e, N_b, N_θ)",
+    GIVEN["autotune"]: "auto-tuning (given ξ)",
+    GIVEN["fixed"]: "fixed counts (given N_e, N_b, N_θ)",
     TPE_METHODS["autotune"]: "TPE trials over ξ",
     TPE_METHODS["fixed"]: "TPE trials over N_e, N_b, N_θ",
     **{b.name: b.name.replace("-", " ") for b in LIMITED_BASELINES},  # REPORT.md gives their counts
@@ -15,6 +17,8 @@ LABELS: dict[str, str] = {
 COLORS: dict[str, str] = {
     OPTUNA_BEST["autotune"]: "tab:green",
     OPTUNA_BEST["fixed"]: "tab:blue",
+    GIVEN["autotune"]: "tab:green",
+    GIVEN["fixed"]: "tab:blue",
     "limited-exploration": "tab:orange",
     "limited-buffer": "tab:red",
     "limited-updates": "tab:purple",

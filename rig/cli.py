@@ -184,11 +184,11 @@ def _study(args) -> None:
     from harness.definition import load
     from harness.prepare import prepare_tpe
     from harness.storage import resolve
-    from rig.envs import resolve_env_id
+    from rig.envs import env_schedule
 
     modes = ["fixed", "autotune"] if args.mode == "both" else [args.mode]
     try:
-        resolve_env_id(args.env)
+        env_schedule(args.env)
         definition = load(args.env)
         target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=False)
         names = prepare_tpe(target, definition, modes, args.profile, args.trials or definition.trials, args.heartbeat)
@@ -215,15 +215,16 @@ def _confirm(args) -> None:
     from harness.definition import load
     from harness.prepare import prepare_confirm
     from harness.storage import resolve
-    from rig.envs import resolve_env_id
+    from rig.envs import env_schedule
 
     try:
-        resolve_env_id(args.env)
+        env_schedule(args.env)
         definition = load(args.env)
         seeds = args.seeds or len(definition.confirm_seeds)
         if seeds > len(definition.confirm_seeds):
-            raise ValueError(f"--seeds {seeds}: studies/{args.env}.py defines {len(definition.confirm_seeds)} seeds")
-        target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=True)
+            raise ValueError(f"--seeds {seeds}: the study definition of {args.env} defines {len(definition.confirm_seeds)} seeds")
+        # With given values (the curricula) nothing needs to exist before; otherwise the TPE studies do.
+        target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=definition.given is None)
         name = prepare_confirm(target, definition, args.profile, seeds, args.heartbeat)
     except ValueError as error:
         fail(str(error))

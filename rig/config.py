@@ -32,7 +32,7 @@ class TrainConfig:
     threads: int = 0
     """torch intra-op threads; 0 leaves torch's default"""
     curriculum_scale: float = 1.0
-    """multiplies a curriculum's switch epochs (navigation: 50, 100; robot: 100, 200)"""
+    """multiplies a curriculum's switch epochs (navigation: 50, 100; robot: 100, 200): the profile's epoch scale"""
 
     # --- the three counts and the auto-tune rule (SPEC section 1) ---
     xi: float = 1.0
@@ -152,7 +152,7 @@ def _check(ok: bool, message: str) -> None:
 PROFILES: dict[str, dict] = {
     "paper": {},
     "quick": dict(
-        epochs=15, curriculum_scale=0.1,
+        epochs=15, curriculum_scale=0.3,
         n_e=300, n_b=30_000, n_theta=300,
         n_min=10, n_max=600, n_b_min=10, n_b_max=30_000,
         warmup_steps=1000,
@@ -162,7 +162,7 @@ PROFILES: dict[str, dict] = {
         hidden_sizes=(128, 128), batch_size=256,
     ),
     "smoke": dict(
-        epochs=3, curriculum_scale=0.02,
+        epochs=3, curriculum_scale=0.06,
         n_e=50, n_b=2_000, n_theta=50,
         n_min=5, n_max=100, n_b_min=50, n_b_max=5_000,
         warmup_steps=100,

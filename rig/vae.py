@@ -87,7 +87,7 @@ class ConvVAE(nn.Module):
 
 def beta_elbo_loss(x: torch.Tensor, x_hat: torch.Tensor, mu: torch.Tensor, logvar: torch.Tensor,
                    beta: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(loss, recon, kl) with the reference convention; loss = recon + beta * kl."""
+    """(loss, recon, kl) with this module's convention (SSE, not the reference's MSE); loss = recon + beta * kl."""
     recon = F.mse_loss(x_hat, x, reduction="sum") / x.shape[0]  # -log p(x|z) + const
     # KL(N(mu, sigma^2) || N(0, I)) = 1/2 sum_j (mu_j^2 + sigma_j^2 - log sigma_j^2 - 1)
     kl = 0.5 * (mu.pow(2) + logvar.exp() - logvar - 1.0).sum(dim=1).mean()

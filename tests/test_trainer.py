@@ -112,14 +112,15 @@ def test_help_explains():
 
 
 def test_nav_curriculum_switches_unannounced(tmp_path):
-    result = run_cli("train", "--env", "nav-curriculum", "--profile", "smoke", "--out", str(tmp_path), "--quiet")
+    result = run_cli("train", "--env", "nav-curriculum", "--profile", "smoke", "--epochs", "7", "--out", str(tmp_path),
+                     "--quiet")
     assert result.returncode == 0, result.stderr
-    # smoke scales the switch epochs 50 and 100 by 0.02
-    assert [r["env"] for r in read_rows(tmp_path / "epochs.csv")] == ["nowall", "multiwall", "multicolor"]
+    # smoke scales the switch epochs 50 and 100 by its epoch scale 0.06
+    assert [r["env"] for r in read_rows(tmp_path / "epochs.csv")] == ["nowall"] * 3 + ["multiwall"] * 3 + ["multicolor"]
 
 
-@pytest.mark.parametrize("env,epochs,stages", [("push", 2, ["push", "push"]),
-                                               ("robot-curriculum", 5, ["reach", "reach", "push", "push", "multipush"])])
+@pytest.mark.parametrize("env,epochs,stages", [("push", 2, ["push"] * 2),
+                                               ("robot-curriculum", 13, ["reach"] * 6 + ["push"] * 6 + ["multipush"])])
 def test_robot_training_runs(env, epochs, stages, tmp_path):
     result = run_cli("train", "--env", env, "--profile", "smoke", "--epochs", str(epochs), "--out", str(tmp_path),
                      "--quiet")
