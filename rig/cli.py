@@ -161,7 +161,8 @@ def _add_confirm(subparsers) -> None:
         "confirm", help="the confirmation runs: best fixed, best xi and the limited baselines, per seed",
         description="After both TPE studies of ENV and PROFILE reached their budgets: create <env>-confirm-<profile> "
                     "in the same storage with a run per seed of the Optuna-best fixed counts, the Optuna-best "
-                    "xi and each limited baseline, and run workers on it.")
+                    "xi and each limited baseline, and run workers on it. A definition with given values (the "
+                    "curricula of E4: nav-curriculum, robot-curriculum) runs those instead, with no TPE study.")
     p.add_argument("--env", default="nowall", help="an env with a definition in studies/ (default: nowall)")
     p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
     p.add_argument("--seeds", type=_positive, help="runs per method (default: the definition's, 10)")
