@@ -14,13 +14,14 @@ import gymnasium as gym
 import numpy as np
 
 from experiments.elbo_diversity import ROBOT_VARIABLES
-from harness.definition import LIMITED_BASELINES, OPTUNA_BEST, PaperResult, count_scale, load
+from harness.definition import GIVEN, LIMITED_BASELINES, OPTUNA_BEST, PaperResult, count_scale, load
 from reports.catalog import Catalog, Run, StudyRef, complete_runs, load_trajectories
 from rig.envs import CURRICULA, ENV_IDS
 
 PAPER_ENVS = ("push", "multipush", "nowall", "multiwall")
 """the paper's E2 environments, in its order; other envs with studies follow alphabetically"""
-METHODS = (OPTUNA_BEST["autotune"], OPTUNA_BEST["fixed"], *(b.name for b in LIMITED_BASELINES))
+METHODS = (OPTUNA_BEST["autotune"], OPTUNA_BEST["fixed"], GIVEN["autotune"], GIVEN["fixed"],
+           *(b.name for b in LIMITED_BASELINES))
 """the confirmation methods, in the order of the paper's legend"""
 COVERAGE_FRACTIONS = (0.4, 0.8)
 """the paper's coverage epochs, 20 and 40 of 50, as fractions of a run"""

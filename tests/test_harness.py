@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import optuna
 import pytest
+import sqlalchemy
 from optuna.artifacts import FileSystemArtifactStore, download_artifact
 from optuna.trial import TrialState
 
@@ -202,7 +203,7 @@ def test_a_worker_killed_mid_trial_is_retried_and_the_budget_still_met(tmp_path)
         if db.exists():
             try:
                 trials = study_of(sqlite_url(db), "nowall-autotune-smoke").get_trials(states=(TrialState.RUNNING,))
-            except KeyError:  # the study is not created yet
+            except (KeyError, sqlalchemy.exc.OperationalError):  # no study yet, or its schema half-made
                 continue
             # Mid-trial: its first epoch is reported and two more are to come.
             victim = next((t for t in trials if len(t.intermediate_values) == 1 and "worker" in t.user_attrs), None)
@@ -228,9 +229,11 @@ def test_ctrl_c_stops_the_workers_and_a_rerun_resumes(tmp_path):
     deadline = time.monotonic() + 240
     while not running and time.monotonic() < deadline and parent.poll() is None:
         time.sleep(0.1)
+        if not db.exists():  # reading it earlier would create it
+            continue
         try:
             trials = study_of(sqlite_url(db), NAMES[0]).get_trials(states=(TrialState.RUNNING,))
-        except KeyError:  # no database or no study yet
+        except (KeyError, sqlalchemy.exc.OperationalError):  # no study yet, or its schema half-made
             continue
         running = [t for t in trials if t.intermediate_values and "worker" in t.user_attrs]
     assert running, "no trial was seen running"
