@@ -353,8 +353,8 @@ def gather_curriculum(catalog: Catalog, profile: str, curriculum: str) -> BandFi
     studies = _harness_studies(catalog, profile, "confirm", True).get(curriculum)
     if not studies:
         raise MissingData(f"no confirmation study `{curriculum}-confirm-{profile}` in the DBs; run "
-                          f"`rig-autotune study --env {curriculum} --profile {profile}`, then "
-                          f"`rig-autotune confirm --env {curriculum} --profile {profile}`")
+                          f"`rig-autotune confirm --env {curriculum} --profile {profile}` (its given values "
+                          f"need no TPE study)")
     ref = studies[0]
     runs = _with_series(complete_runs(ref), quantities)
     if not runs:
