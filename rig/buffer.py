@@ -9,6 +9,7 @@ VAE update, so rewards r = -||z(s') - z_g|| are recomputed from current latents 
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 from typing import Callable
 
@@ -86,7 +87,7 @@ class LatentReplayBuffer:
         self.goals = _Fifo((latent_dim,), np.float32)
         self.next_frame = _Fifo((), np.int64)
         self.episode_last = _Fifo((), np.int64)
-        self._trajectories: list[tuple[int, int]] = []  # (frames, transitions), oldest first
+        self._trajectories: deque[tuple[int, int]] = deque()  # (frames, transitions), oldest first
 
     def __len__(self) -> int:
         """Stored transitions."""
@@ -118,7 +119,7 @@ class LatentReplayBuffer:
 
     def _trim(self) -> None:
         while len(self._trajectories) > 1 and len(self) > self.capacity:
-            n_frames, n_steps = self._trajectories.pop(0)
+            n_frames, n_steps = self._trajectories.popleft()
             for fifo in (self.frames, self.latents):
                 fifo.drop_front(n_frames)
             for fifo in (self.actions, self.goals, self.next_frame, self.episode_last):
