@@ -9,6 +9,7 @@ from __future__ import annotations
 import fcntl
 import hashlib
 import sqlite3
+import time
 import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -25,6 +26,8 @@ import studies
 STUDIES_DIR = Path(studies.__file__).parent
 SQLITE_TIMEOUT_S = 60
 """how long a SQLite writer waits for another one (the busy timeout); a storage write takes milliseconds"""
+CREATE_ATTEMPTS = 5
+"""tries at opening a storage whose schema another process is creating at the same moment"""
 MAX_RETRIES = 3
 """a trial whose worker died is retried this often, then given up (and TPE samples a new one)"""
 _SQLITE_HEADER = b"SQLite format 3\x00"
@@ -68,10 +71,18 @@ class StorageTarget:
         if heartbeat_s is not None:
             heartbeat = dict(heartbeat_interval=heartbeat_s, grace_period=grace_period_s,
                              heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=MAX_RETRIES))
-        try:
-            return RDBStorage(self.url, engine_kwargs=engine_kwargs, **heartbeat)
-        except Exception as error:  # e.g. a schema written by another Optuna version
-            raise ValueError(f"cannot open storage {self.shown}: {_first_line(error)}") from None
+        for attempt in range(CREATE_ATTEMPTS):
+            try:
+                return RDBStorage(self.url, engine_kwargs=engine_kwargs, **heartbeat)
+            except (sqlalchemy.exc.OperationalError, sqlalchemy.exc.IntegrityError) as error:
+                # Processes creating a new DB's schema at once (workers, a dashboard, a report): the
+                # losers' CREATE TABLE or version row fails, and soon the schema they wanted exists.
+                if attempt + 1 < CREATE_ATTEMPTS and ("already exists" in str(error) or "UNIQUE" in str(error)):
+                    time.sleep(0.2 * (attempt + 1))
+                    continue
+                raise ValueError(f"cannot open storage {self.shown}: {_first_line(error)}") from None
+            except Exception as error:  # e.g. a schema written by another Optuna version
+                raise ValueError(f"cannot open storage {self.shown}: {_first_line(error)}") from None
 
     def artifact_store(self) -> FileSystemArtifactStore:
         self.artifacts.mkdir(parents=True, exist_ok=True)

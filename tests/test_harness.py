@@ -368,3 +368,15 @@ def test_a_trial_that_raises_is_failed_with_its_reason_and_the_worker_goes_on(tm
     for t in trials:
         assert t.user_attrs["error"] == "NonFiniteLossError: epoch 1: the Q loss is nan"
         assert t.user_attrs["series"]["epoch"] == [0, 1] and list(t.intermediate_values) == [0, 1]
+
+
+def test_processes_creating_a_new_db_at_once_all_succeed(tmp_path):
+    # Workers, a dashboard and a report may open a DB whose schema another process is writing.
+    code = ("import sys; from harness.storage import resolve; "
+            "resolve(None, sys.argv[1], None, None, must_exist=False).open()")
+    for round_ in range(3):
+        db = tmp_path / f"fresh{round_}.db"
+        openers = [subprocess.Popen([sys.executable, "-c", code, str(db)], cwd=ROOT, stderr=subprocess.PIPE, text=True)
+                   for _ in range(4)]
+        errors = [p.communicate()[1] for p in openers]
+        assert all(p.returncode == 0 for p in openers), [e.strip().splitlines()[-1:] for e in errors if e.strip()]
