@@ -205,8 +205,9 @@ def test_a_worker_killed_mid_trial_is_retried_and_the_budget_still_met(tmp_path)
                 trials = study_of(sqlite_url(db), "nowall-autotune-smoke").get_trials(states=(TrialState.RUNNING,))
             except (KeyError, sqlalchemy.exc.OperationalError):  # no study yet, or its schema half-made
                 continue
-            # Mid-trial: its first epoch is reported and two more are to come.
-            victim = next((t for t in trials if len(t.intermediate_values) == 1 and "worker" in t.user_attrs), None)
+            # Mid-trial: an epoch of its three is reported and at least one is to come.
+            victim = next((t for t in trials if 1 <= len(t.intermediate_values) < 3 and "worker" in t.user_attrs),
+                          None)
     assert victim is not None, "no trial was seen running"
     os.kill(int(victim.user_attrs["worker"].rsplit(":", 1)[1]), signal.SIGKILL)
     output, _ = parent.communicate(timeout=300)
