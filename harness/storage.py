@@ -11,7 +11,7 @@ import hashlib
 import sqlite3
 import time
 import warnings
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -71,6 +71,16 @@ class StorageTarget:
         if heartbeat_s is not None:
             heartbeat = dict(heartbeat_interval=heartbeat_s, grace_period=grace_period_s,
                              heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=MAX_RETRIES))
+        # SQLite: processes opening a new DB at once (workers, a dashboard, a report) take turns, since
+        # concurrent schema creation fails in several ways; PostgreSQL's losers retry in _open.
+        turn = self.lock().held() if self.sqlite_path is not None else nullcontext()
+        try:
+            with turn:
+                return self._open(engine_kwargs, heartbeat)
+        except OSError:  # a read-only folder takes no lock file, and nobody creates a schema there
+            return self._open(engine_kwargs, heartbeat)
+
+    def _open(self, engine_kwargs: dict, heartbeat: dict) -> RDBStorage:
         for attempt in range(CREATE_ATTEMPTS):
             try:
                 return RDBStorage(self.url, engine_kwargs=engine_kwargs, **heartbeat)
