@@ -1,7 +1,14 @@
 """The paper's rule (Algorithm 1, line 2): N_e, N_b and N_theta from the previous epoch's -beta-ELBO.
 
-    N_e(i) = N_theta(i) = clip(int(xi * L(i-1)), lo, hi)
-    N_b(i)              = clip(int(xi * L(i-1) * l), lo_b, hi_b)
+As the reference code computes it (rlkit_autotune's batch_rl_algorithm.py and obs_dict_replay_buffer.py),
+with s the profile's count scale (paper 1, quick 0.1) so that one xi means the same at every profile:
+
+    N_theta(i) = clip(int(xi * L(i-1) * s), lo, hi)
+    N_e(i)     = clip(1 + int(xi * L(i-1) * s), lo, hi)
+    N_b(i)     = clip(int(l * xi * L(i-1) * s), lo_b, hi_b)
+
+Each count is clipped on its own, so where the lower clip binds N_b can be below l * N_e (xi * L * s =
+50 gives N_e = 100 but N_b = 2500 at the paper's bounds): the reference does the same.
 """
 
 from __future__ import annotations
@@ -22,19 +29,23 @@ class Counts:
     """SAC gradient updates this epoch"""
 
 
-def autotune_counts(neg_elbo: float, xi: float, path_length: int,
-                    bounds: tuple[int, int], buffer_bounds: tuple[int, int]) -> Counts:
+def autotune_counts(neg_elbo: float, xi: float, path_length: int, bounds: tuple[int, int],
+                    buffer_bounds: tuple[int, int], count_scale: float = 1.0) -> Counts:
     """The counts for an epoch from L = -beta-ELBO measured at the end of the one before."""
     if not math.isfinite(neg_elbo):
         raise ValueError(f"-beta-ELBO must be finite, got {neg_elbo}")
-    n = min(max(int(xi * neg_elbo), bounds[0]), bounds[1])
-    n_b = min(max(int(xi * neg_elbo * path_length), buffer_bounds[0]), buffer_bounds[1])
-    return Counts(n_e=n, n_b=n_b, n_theta=n)
+    scaled = xi * neg_elbo * count_scale
+
+    def clip(value: int, limits: tuple[int, int]) -> int:
+        return min(max(value, limits[0]), limits[1])
+
+    return Counts(n_e=clip(1 + int(scaled), bounds), n_b=clip(int(path_length * scaled), buffer_bounds),
+                  n_theta=clip(int(scaled), bounds))
 
 
 def epoch_counts(config: TrainConfig, previous_neg_elbo: float | None) -> Counts:
     """Fixed mode, and autotune before its first measurement, use the configured counts."""
     if config.mode == "fixed" or previous_neg_elbo is None:
         return Counts(n_e=config.n_e, n_b=config.n_b, n_theta=config.n_theta)
-    return autotune_counts(previous_neg_elbo, config.xi, config.max_path_length,
-                           (config.n_min, config.n_max), (config.n_b_min, config.n_b_max))
+    return autotune_counts(previous_neg_elbo, config.xi, config.max_path_length, (config.n_min, config.n_max),
+                           (config.n_b_min, config.n_b_max), config.count_scale)

@@ -35,7 +35,8 @@ class _Fifo:
 
     @property
     def nbytes(self) -> int:
-        return self._data.nbytes
+        """Bytes the live rows hold (not the room allocated for more)."""
+        return len(self) * self._data[:1].nbytes
 
     def append(self, rows: np.ndarray) -> int:
         """Appends rows; returns the absolute index of the first one."""
@@ -71,6 +72,8 @@ class Batch:
     """r = -||z(s') - z_g||_2 (B,)"""
     next_obs: torch.Tensor
     """z_s' (B, d)"""
+    done: torch.Tensor
+    """1.0 where s' is terminal (the env ended the episode there), else 0.0 (B,)"""
 
 
 class LatentReplayBuffer:
@@ -81,12 +84,14 @@ class LatentReplayBuffer:
         self.rng = rng
         self.frames = _Fifo(frame_shape, np.uint8)
         self.latents = _Fifo((latent_dim,), np.float32)
-        # Per transition: its action, rollout goal, the absolute index of its s' frame and of the
-        # last transition of its trajectory (the range of the future strategy).
+        # Per transition: its action, rollout goal, whether s' is terminal, the absolute index of its
+        # s' frame and of the last transition of its trajectory (the range of the future strategy).
         self.actions = _Fifo((action_dim,), np.float32)
         self.goals = _Fifo((latent_dim,), np.float32)
+        self.terminal = _Fifo((), np.float32)
         self.next_frame = _Fifo((), np.int64)
         self.episode_last = _Fifo((), np.int64)
+        self._per_transition = (self.actions, self.goals, self.terminal, self.next_frame, self.episode_last)
         self._trajectories: deque[tuple[int, int]] = deque()  # (frames, transitions), oldest first
 
     def __len__(self) -> int:
@@ -95,11 +100,13 @@ class LatentReplayBuffer:
 
     @property
     def nbytes(self) -> int:
-        parts = (self.frames, self.latents, self.actions, self.goals, self.next_frame, self.episode_last)
-        return sum(p.nbytes for p in parts)
+        """Bytes held by the stored transitions."""
+        return sum(p.nbytes for p in (self.frames, self.latents, *self._per_transition))
 
-    def add_trajectory(self, frames: np.ndarray, latents: np.ndarray, actions: np.ndarray, goal: np.ndarray) -> None:
-        """frames/latents (T + 1, ...) of s_0..s_T, actions (T, |A|), the rollout goal z_g (d,)."""
+    def add_trajectory(self, frames: np.ndarray, latents: np.ndarray, actions: np.ndarray, goal: np.ndarray,
+                       terminated: bool = False) -> None:
+        """frames/latents (T + 1, ...) of s_0..s_T, actions (T, |A|), the rollout goal z_g (d,);
+        `terminated`: the env ended the episode at s_T (not a time limit or a cut)."""
         steps = len(actions)
         if steps < 1 or len(frames) != steps + 1 or len(latents) != steps + 1:
             raise ValueError(f"a trajectory needs T >= 1 actions and T + 1 frames, got {steps} and {len(frames)}")
@@ -107,6 +114,7 @@ class LatentReplayBuffer:
         self.latents.append(latents)
         first = self.actions.append(actions)
         self.goals.append(np.broadcast_to(goal, (steps, self.latent_dim)))
+        self.terminal.append((np.arange(steps) == steps - 1) * np.float32(terminated))
         self.next_frame.append(first_frame + 1 + np.arange(steps))
         self.episode_last.append(np.full(steps, first + steps - 1))
         self._trajectories.append((steps + 1, steps))
@@ -122,7 +130,7 @@ class LatentReplayBuffer:
             n_frames, n_steps = self._trajectories.popleft()
             for fifo in (self.frames, self.latents):
                 fifo.drop_front(n_frames)
-            for fifo in (self.actions, self.goals, self.next_frame, self.episode_last):
+            for fifo in self._per_transition:
                 fifo.drop_front(n_steps)
 
     def refresh_latents(self, encode: Callable[[np.ndarray], np.ndarray]) -> None:
@@ -130,15 +138,15 @@ class LatentReplayBuffer:
         self.latents.view()[:] = encode(self.frames.view())
 
     def sample_frames(self, batch_size: int, half: int) -> np.ndarray:
-        """Uniform frames from one half by absolute index parity (0: VAE train, 1: held-out test).
-
-        The parity of an absolute index never changes, so an image stays in its half after trims.
-        """
-        first = (half - self.frames.base) % 2  # position of the half's first frame
-        count = (len(self.frames) - first + 1) // 2
+        """Uniform next-observation frames s' of the transitions in one half, by the parity of their
+        absolute index (0: VAE train, 1: held-out test). An index's parity never changes, so an image
+        stays in its half after trims."""
+        first = (half - self.actions.base) % 2  # position of the half's first transition
+        count = (len(self) - first + 1) // 2
         if count < 1:
-            raise ValueError("the buffer holds no frame of that half yet")
-        return self.frames.view()[first + 2 * self.rng.integers(count, size=batch_size)]
+            raise ValueError("the buffer holds no transition of that half yet")
+        t = first + 2 * self.rng.integers(count, size=batch_size)
+        return self.frames.view()[self.next_frame.view()[t] - self.frames.base]
 
     def sample(self, batch_size: int, rollout_fraction: float, prior_fraction: float, reward_scale: float = 1.0) -> Batch:
         """Uniform transitions, relabelled: a fraction keeps its rollout goal, a fraction gets
@@ -160,4 +168,5 @@ class LatentReplayBuffer:
         reward = -reward_scale * np.linalg.norm(next_obs - goal, axis=1)
         return Batch(obs=torch.from_numpy(obs), goal=torch.from_numpy(goal),
                      action=torch.from_numpy(self.actions.view()[t]),
-                     reward=torch.from_numpy(reward.astype(np.float32)), next_obs=torch.from_numpy(next_obs))
+                     reward=torch.from_numpy(reward.astype(np.float32)), next_obs=torch.from_numpy(next_obs),
+                     done=torch.from_numpy(self.terminal.view()[t]))

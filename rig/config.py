@@ -9,9 +9,10 @@ from __future__ import annotations
 import dataclasses
 import json
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, get_args
 
 Mode = Literal["autotune", "fixed"]
+Convention = Literal["reference", "per-image"]
 
 
 @dataclass(frozen=True)
@@ -36,7 +37,9 @@ class TrainConfig:
 
     # --- the three counts and the auto-tune rule (SPEC section 1) ---
     xi: float = 1.0
-    """scale of -beta-ELBO in the auto-tune rule"""
+    """scale of -beta-ELBO in the auto-tune rule: N = clip(xi * L * count_scale)"""
+    count_scale: float = 1.0
+    """s: the profile's scale of every count (N_e, N_b, N_theta and their bounds), so one xi means the same at every profile"""
     n_e: int = 3000
     """exploration env steps per epoch (fixed mode; autotune's value before the first -ELBO)"""
     n_b: int = 300_000
@@ -61,8 +64,10 @@ class TrainConfig:
     # --- beta-VAE (SPEC section 3) ---
     latent_dim: int = 4
     """size of z"""
-    beta: float = 5.0
-    """weight of the KL term (the reference's 20 collapses nowall's posterior under rig.vae's -ELBO)"""
+    beta: float = 20.0
+    """weight of the KL term (the reference's 20 in every experiment)"""
+    elbo_convention: Convention = "reference"
+    """units of L: `reference` (batch-summed squared error, rig.vae) or `per-image` (this project's earlier, with beta 5)"""
     vae_lr: float = 1e-3
     """Adam learning rate of the VAE"""
     vae_pretrain_images: int = 10_000
@@ -110,6 +115,10 @@ class TrainConfig:
     def __post_init__(self):
         _check(self.mode in ("autotune", "fixed"), f"mode must be 'autotune' or 'fixed', got {self.mode!r}")
         _check(self.xi > 0, f"xi must be > 0, got {self.xi}")
+        _check(self.count_scale > 0, f"count_scale must be > 0, got {self.count_scale}")
+        _check(self.beta >= 0, f"beta must be >= 0, got {self.beta}")
+        _check(self.elbo_convention in get_args(Convention),
+               f"elbo_convention must be one of {', '.join(get_args(Convention))}, got {self.elbo_convention!r}")
         for name in ("n_e", "n_b", "n_theta", "n_min", "n_b_min", "epochs", "max_path_length", "eval_episodes",
                      "latent_dim", "batch_size", "vae_batch_size", "elbo_batches", "elbo_batch_size",
                      "vae_pretrain_batch_size"):
@@ -144,25 +153,32 @@ def _check(ok: bool, message: str) -> None:
         raise ValueError(message)
 
 
-# A profile changes sizes and counts only. `quick` divides every count of the paper by 10 (N_e, N_b,
-# N_theta, their bounds, warm-up, pretraining images) and shrinks the networks, batches and VAE passes
-# (the VAE is half of a quick epoch's time), so that one run costs about a core-minute and a 40-trial,
-# 4-worker study fits in well under an hour on 2 cores. At that size the point still learns to reach
-# its goals on nowall (tests/test_learning.py). `smoke` is a few seconds, for tests.
+def _scaled_counts(scale: float) -> dict:
+    """The paper's counts, their bounds, warm-up and pretraining images times `scale`, with it as count_scale."""
+    paper = TrainConfig()
+    names = ("n_e", "n_b", "n_theta", "n_min", "n_max", "n_b_min", "n_b_max", "warmup_steps", "vae_pretrain_images")
+    return {"count_scale": scale, **{name: round(getattr(paper, name) * scale) for name in names}}
+
+
+# A profile changes sizes and counts only. `quick` scales every count of the paper by 1/10 (N_e, N_b,
+# N_theta, their bounds, warm-up, pretraining images, and through count_scale the auto-tuned counts)
+# and shrinks the networks, batches and VAE passes (the VAE is half of a quick epoch's time), so that
+# one run costs about a core-minute and a 40-trial, 4-worker study fits in well under an hour on 2
+# cores. At that size the point still learns to reach its goals on nowall (tests/test_learning.py).
+# `smoke` is a few seconds, for tests: its counts are the smallest that exercise every path, so only
+# N_e's default follows its count_scale exactly.
 PROFILES: dict[str, dict] = {
     "paper": {},
     "quick": dict(
+        _scaled_counts(0.1),
         epochs=15, curriculum_scale=0.3,
-        n_e=300, n_b=30_000, n_theta=300,
-        n_min=10, n_max=600, n_b_min=10, n_b_max=30_000,
-        warmup_steps=1000,
         eval_episodes=5,
-        vae_pretrain_images=1000, vae_pretrain_epochs=25,
+        vae_pretrain_epochs=25,
         vae_batches=30, elbo_batches=10,
         hidden_sizes=(128, 128), batch_size=256,
     ),
     "smoke": dict(
-        epochs=3, curriculum_scale=0.06,
+        epochs=3, curriculum_scale=0.06, count_scale=50 / 3000,
         n_e=50, n_b=2_000, n_theta=50,
         n_min=5, n_max=100, n_b_min=50, n_b_max=5_000,
         warmup_steps=100,
@@ -188,8 +204,9 @@ def make_config(profile: str = "quick", **overrides) -> TrainConfig:
 
 
 def describe(config: TrainConfig) -> str:
-    """One line per value that differs from the paper's, for the start of every run."""
-    paper = TrainConfig()
+    """The values that differ from the reference's (TrainConfig's defaults), for the start of every run."""
+    reference = TrainConfig()
     changed = [f"{f.name}={getattr(config, f.name)}" for f in dataclasses.fields(TrainConfig)
-               if getattr(config, f.name) != getattr(paper, f.name)]
-    return f"profile {config.profile}: " + (", ".join(changed) if changed else "the paper's values")
+               if getattr(config, f.name) != getattr(reference, f.name)]
+    # The reference code's values, not the paper's text: its -ELBO units and bounds come from the code (SPEC 2).
+    return f"profile {config.profile}: " + (", ".join(changed) if changed else "the reference code's values")

@@ -31,6 +31,13 @@ class EnsembleLinear(nn.Module):
         return torch.baddbmm(self.bias, x, self.weight)
 
 
+def _float32_head(head: nn.Module, hidden: torch.Tensor) -> torch.Tensor:
+    """The output layer in float32 even under bfloat16 autocast: bfloat16 keeps 3 significant digits,
+    so a Q near -150 would move in steps of 1.0, coarser than the TD errors that carry learning."""
+    with torch.autocast(hidden.device.type, enabled=False):
+        return head(hidden.float())
+
+
 class TwinQ(nn.Module):
     """Q_1, Q_2 (s, g, a) -> (2, B)."""
 
@@ -40,30 +47,30 @@ class TwinQ(nn.Module):
         layers: list[nn.Module] = []
         for a, b in zip(sizes[:-1], sizes[1:]):
             layers += [EnsembleLinear(2, a, b), nn.ReLU(inplace=True)]
-        layers.append(EnsembleLinear(2, sizes[-1], 1))
-        self.net = nn.Sequential(*layers)
+        self.hidden = nn.Sequential(*layers)
+        self.head = EnsembleLinear(2, sizes[-1], 1)
 
     def forward(self, state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         x = torch.cat([state, action], dim=1)
-        return self.net(x.expand(2, *x.shape)).squeeze(-1).float()  # float32 even under bfloat16 autocast
-
-
-def mlp(in_features: int, hidden_sizes: tuple[int, ...], out_features: int) -> nn.Sequential:
-    sizes = (in_features, *hidden_sizes)
-    layers: list[nn.Module] = []
-    for a, b in zip(sizes[:-1], sizes[1:]):
-        layers += [nn.Linear(a, b), nn.ReLU(inplace=True)]
-    return nn.Sequential(*layers, nn.Linear(sizes[-1], out_features))
+        return _float32_head(self.head, self.hidden(x.expand(2, *x.shape))).squeeze(-1)
 
 
 class TanhGaussianPolicy(nn.Module):
     def __init__(self, state_dim: int, action_dim: int, hidden_sizes: tuple[int, ...]):
         super().__init__()
-        self.net = mlp(state_dim, hidden_sizes, 2 * action_dim)
+        sizes = (state_dim, *hidden_sizes)
+        layers: list[nn.Module] = []
+        for a, b in zip(sizes[:-1], sizes[1:]):
+            layers += [nn.Linear(a, b), nn.ReLU(inplace=True)]
+        self.hidden = nn.Sequential(*layers)
+        self.head = nn.Linear(sizes[-1], 2 * action_dim)
+
+    def _mean_log_std(self, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return _float32_head(self.head, self.hidden(state)).chunk(2, dim=-1)
 
     def forward(self, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """a ~ tanh(N(mu, sigma)) with its log-probability (change of variables through tanh)."""
-        mean, log_std = self.net(state).float().chunk(2, dim=-1)  # the maths below stays in float32
+        mean, log_std = self._mean_log_std(state)
         std = log_std.clamp(LOG_STD_MIN, LOG_STD_MAX).exp()
         u = mean + std * torch.randn_like(mean)
         a = torch.tanh(u)
@@ -74,7 +81,7 @@ class TanhGaussianPolicy(nn.Module):
 
     def deterministic(self, state: torch.Tensor) -> torch.Tensor:
         """tanh(mean), for evaluation."""
-        return torch.tanh(self.net(state).float().chunk(2, dim=-1)[0])
+        return torch.tanh(self._mean_log_std(state)[0])
 
 
 @dataclass(frozen=True)
@@ -103,8 +110,8 @@ class SAC:
         self._q_target_params = list(self.q_target.parameters())
 
     def _precision(self):
-        """bfloat16 matrix products (weights, gradients and Adam stay float32): several times faster
-        on CPUs with AMX or AVX-512 BF16, at bfloat16's 3 significant digits inside the networks."""
+        """bfloat16 matrix products in the hidden layers (output layers, losses, weights, gradients and
+        Adam stay float32): several times faster on CPUs with AMX or AVX-512 BF16."""
         return torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16)
 
     @torch.no_grad()
@@ -123,11 +130,11 @@ class SAC:
         next_state = torch.cat([batch.next_obs, batch.goal], dim=1)
         alpha = self.log_alpha.exp().detach()
 
-        # Q: y = r + gamma * (min_k Q'_k(s', a') - alpha * log pi(a'|s')), a' ~ pi(.|s'); no terminal states
+        # Q: y = r + gamma * (1 - done) * (min_k Q'_k(s', a') - alpha * log pi(a'|s')), a' ~ pi(.|s')
         with torch.no_grad():
             next_action, next_log_prob = self.policy(next_state)
             target_v = self.q_target(next_state, next_action).min(dim=0).values - alpha * next_log_prob
-            y = batch.reward + self.gamma * target_v
+            y = batch.reward + self.gamma * (1.0 - batch.done) * target_v
         q_loss = 0.5 * (self.q(state, batch.action) - y).pow(2).mean(dim=1).sum()
         self.q_optimizer.zero_grad(set_to_none=True)
         q_loss.backward()

@@ -39,15 +39,27 @@ class EpochStats:
     n_b: int
     n_theta: int
     neg_elbo: float
-    """held-out -beta-ELBO measured at the end of this epoch (drives the next epoch's counts)"""
+    """L: held-out -beta-ELBO at the end of this epoch in the config's convention (drives the next epoch's counts)"""
     kl: float
+    """KL term of L in nats (mean over test images)"""
     recon: float
+    """reconstruction term of L in the config's convention"""
+    sse: float
+    """squared error summed over an image's 6912 values, mean over test images (the per-image reconstruction)"""
+    neg_elbo_reference: float
+    """L in the reference's units (128 * sse + beta * kl), whichever convention drove the run"""
+    neg_elbo_per_image: float
+    """L in per-image units (sse + beta * kl), whichever convention drove the run"""
     image_distance: float
     """mean over eval episodes of ||x_T - x_g||_2 over the 6912 values in [0, 1] (the paper's measure)"""
     latent_distance: float
     """mean over eval episodes of ||z(x_T) - z_g||_2"""
     goal_distance: float
     """mean over eval episodes of the env's final state distance to the goal"""
+    hand_distance: float
+    """its hand part (info["hand_distance"]); the whole of it in envs without objects (navigation)"""
+    puck_distance: float
+    """its objects' part (info["puck_distance"]; push tasks); 0 in envs without objects"""
     success: float
     """fraction of eval episodes that ended in success"""
     env_steps: int
@@ -57,6 +69,7 @@ class EpochStats:
     buffer_size: int
     """transitions stored after exploration"""
     buffer_bytes: int
+    """bytes those transitions hold (frames, latents, actions, goals, indices)"""
     q_loss: float
     policy_loss: float
     alpha: float
@@ -80,32 +93,57 @@ class EpochStats:
 class TrainResult:
     config: TrainConfig
     pretrain: ElboTerms
-    """held-out -beta-ELBO of the pretrained VAE on its 10% of goal images"""
+    """held-out -beta-ELBO of the pretrained VAE on its 10% of goal images (see `pretrain`)"""
     epochs: tuple[EpochStats, ...]
 
 
 Callback = Callable[[EpochStats], None]
 
 
-def train(config: TrainConfig, callback: Callback | None = None) -> TrainResult:
+@dataclass(frozen=True)
+class _Start:
+    """What every run begins with: seeded streams, the first stage's envs, the pretrained VAE."""
+
+    buffer_rng: np.random.Generator
+    goal_rng: np.random.Generator
+    env: gym.Env
+    eval_env: gym.Env
+    vae_trainer: VAETrainer
+    pretrain: ElboTerms
+
+
+def _start(config: TrainConfig, env_name: str) -> _Start:
     if config.threads:
         torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     buffer_rng, goal_rng, vae_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(config.seed).spawn(3))
+    env, eval_env = _make_envs(env_name, config, stage=0)
+    vae_trainer = VAETrainer(ConvVAE(config.latent_dim), config.beta, config.vae_lr, config.elbo_convention)
+    terms = _pretrain_vae(vae_trainer, _goal_images(env, config.vae_pretrain_images), config, vae_rng)
+    return _Start(buffer_rng, goal_rng, env, eval_env, vae_trainer, terms)
 
+
+def pretrain(config: TrainConfig) -> ElboTerms:
+    """The held-out L of the VAE pretrained as `train(config)` pretrains it (the same numbers), without
+    the run: what the auto-tune rule will see, for a calibration before spending hours."""
+    setup = _start(config, env_schedule(config.env, config.curriculum_scale)[0][1])
+    setup.env.close()
+    setup.eval_env.close()
+    return setup.pretrain
+
+
+def train(config: TrainConfig, callback: Callback | None = None) -> TrainResult:
     schedule = dict(env_schedule(config.env, config.curriculum_scale))
     env_name = schedule[0]
-    env, eval_env = _make_envs(env_name, config, stage=0)
+    setup = _start(config, env_name)
+    env, eval_env, vae_trainer, goal_rng = setup.env, setup.eval_env, setup.vae_trainer, setup.goal_rng
+    vae = vae_trainer.vae
     action_dim = int(np.prod(env.action_space.shape))
-
-    vae = ConvVAE(config.latent_dim)
-    vae_trainer = VAETrainer(vae, config.beta, config.vae_lr)
-    pretrain = _pretrain_vae(vae_trainer, _goal_images(env, config.vae_pretrain_images), config, vae_rng)
     sac = SAC(config.latent_dim, action_dim, config.hidden_sizes, policy_lr=config.policy_lr, q_lr=config.q_lr,
               alpha_lr=config.alpha_lr, gamma=config.gamma, tau=config.tau, bf16=config.sac_bf16)
     counts = epoch_counts(config, None)
     buffer = LatentReplayBuffer(counts.n_b, IMAGE_SHAPE[1:] + IMAGE_SHAPE[:1], action_dim, config.latent_dim,
-                                buffer_rng)
+                                setup.buffer_rng)
     _explore(env, vae, sac, buffer, config.warmup_steps, goal_rng)
 
     history: list[EpochStats] = []
@@ -115,6 +153,8 @@ def train(config: TrainConfig, callback: Callback | None = None) -> TrainResult:
         start = time.perf_counter()
         if epoch in schedule and schedule[epoch] != env_name:  # a curriculum switch, unannounced
             env_name = schedule[epoch]
+            env.close()
+            eval_env.close()
             env, eval_env = _make_envs(env_name, config, stage=list(schedule).index(epoch))
             if env.action_space.shape != (action_dim,):
                 raise ValueError(f"curriculum stage {env_name} has actions {env.action_space.shape}, not ({action_dim},)")
@@ -128,7 +168,7 @@ def train(config: TrainConfig, callback: Callback | None = None) -> TrainResult:
         grad_updates += counts.n_theta
         updated = time.perf_counter()
 
-        evaluation = _evaluate(eval_env, vae, sac, config.eval_episodes)
+        evaluation = _evaluate(eval_env, vae, sac, config.eval_episodes, config.max_path_length)
         evaluated = time.perf_counter()
 
         elbo = _finetune_vae(vae_trainer, buffer, config, epoch)
@@ -137,7 +177,9 @@ def train(config: TrainConfig, callback: Callback | None = None) -> TrainResult:
 
         stats = EpochStats(
             epoch=epoch, env=env_name, n_e=counts.n_e, n_b=counts.n_b, n_theta=counts.n_theta,
-            neg_elbo=elbo.neg_elbo, kl=elbo.kl, recon=elbo.recon, **evaluation.summary(),
+            neg_elbo=elbo.neg_elbo, kl=elbo.kl, recon=elbo.recon, sse=elbo.sse,
+            neg_elbo_reference=elbo.neg_elbo_in("reference"), neg_elbo_per_image=elbo.neg_elbo_in("per-image"),
+            **evaluation.summary(),
             env_steps=env_steps, grad_updates=grad_updates, buffer_size=len(buffer), buffer_bytes=buffer.nbytes,
             **losses, explore_s=explored - start, update_s=updated - explored, eval_s=evaluated - updated,
             vae_s=done - evaluated, wall_s=done - start,
@@ -146,7 +188,9 @@ def train(config: TrainConfig, callback: Callback | None = None) -> TrainResult:
         history.append(stats)
         if callback is not None:
             callback(stats)
-    return TrainResult(config=config, pretrain=pretrain, epochs=tuple(history))
+    env.close()
+    eval_env.close()
+    return TrainResult(config=config, pretrain=setup.pretrain, epochs=tuple(history))
 
 
 def _make_envs(name: str, config: TrainConfig, stage: int) -> tuple[gym.Env, gym.Env]:
@@ -171,29 +215,31 @@ def _pretrain_vae(trainer: VAETrainer, images: np.ndarray, config: TrainConfig, 
     for epoch in range(config.vae_pretrain_epochs):
         shuffled = train_set[rng.permutation(len(train_set))]
         for start in range(0, len(shuffled), size):
-            _check_finite(trainer.train_step(shuffled[start:start + size]), f"VAE pretraining epoch {epoch}", "VAE")
+            _check_finite(trainer.train_step(shuffled[start:start + size], pretraining=True),
+                          f"VAE pretraining epoch {epoch}", "VAE")
     return trainer.evaluate([test[start:start + size] for start in range(0, len(test), size)])
 
 
 def _explore(env: gym.Env, vae: ConvVAE, sac: SAC, buffer: LatentReplayBuffer, steps: int,
              rng: np.random.Generator) -> None:
     """`steps` env steps by the stochastic policy, one prior goal z_g ~ N(0, I) per episode; the
-    last episode is cut short when the steps run out."""
+    last episode is cut short when the steps run out. An episode the env terminates ends there, and
+    its last transition is stored as terminal (SAC does not bootstrap through it)."""
     vae.eval()
     while steps > 0:
         obs, _ = env.reset()
         goal = rng.standard_normal(vae.latent_dim).astype(np.float32)
         frames, latents, actions = [obs], [vae.encode_mean(obs[None])[0]], []
         z_g = torch.from_numpy(goal)[None]
-        truncated = False
-        while not truncated and steps > 0:
+        terminated = truncated = False
+        while not (terminated or truncated) and steps > 0:
             action = sac.act(torch.from_numpy(latents[-1])[None], z_g)[0].numpy()
             obs, _, terminated, truncated, _ = env.step(action)
             frames.append(obs)
             latents.append(vae.encode_mean(obs[None])[0])
             actions.append(action)
             steps -= 1
-        buffer.add_trajectory(np.stack(frames), np.stack(latents), np.stack(actions), goal)
+        buffer.add_trajectory(np.stack(frames), np.stack(latents), np.stack(actions), goal, terminated=terminated)
 
 
 def _update_policy(sac: SAC, buffer: LatentReplayBuffer, counts: Counts, config: TrainConfig, epoch: int) -> dict:
@@ -214,17 +260,20 @@ class _Evaluation:
     image_distance: np.ndarray
     latent_distance: np.ndarray
     goal_distance: np.ndarray
+    hand_distance: np.ndarray
+    puck_distance: np.ndarray
     success: np.ndarray
     positions: np.ndarray
     goal_positions: np.ndarray
 
     def summary(self) -> dict:
-        return {name: float(getattr(self, name).mean())
-                for name in ("image_distance", "latent_distance", "goal_distance", "success")}
+        return {name: float(getattr(self, name).mean()) for name in
+                ("image_distance", "latent_distance", "goal_distance", "hand_distance", "puck_distance", "success")}
 
 
-def _evaluate(env: gym.Env, vae: ConvVAE, sac: SAC, episodes: int) -> _Evaluation:
-    """Deterministic policy towards env-sampled goals; metrics at each episode's final step."""
+def _evaluate(env: gym.Env, vae: ConvVAE, sac: SAC, episodes: int, path_length: int) -> _Evaluation:
+    """Deterministic policy towards env-sampled goals; metrics at each episode's final step. An episode
+    the env terminates early keeps its final position for the remaining steps of `positions`."""
     vae.eval()
     metrics: dict[str, list] = {name: [] for name in _Evaluation.__dataclass_fields__}
     for _ in range(episodes):
@@ -232,23 +281,31 @@ def _evaluate(env: gym.Env, vae: ConvVAE, sac: SAC, episodes: int) -> _Evaluatio
         goal_image = info["goal_image"]
         z_g = torch.from_numpy(vae.encode_mean(goal_image[None]))
         positions = [info["position"]]
-        truncated = False
-        while not truncated:
+        terminated = truncated = False
+        while not (terminated or truncated):
             z_s = torch.from_numpy(vae.encode_mean(obs[None]))
-            obs, _, _, truncated, info = env.step(sac.act(z_s, z_g, deterministic=True)[0].numpy())
+            obs, _, terminated, truncated, info = env.step(sac.act(z_s, z_g, deterministic=True)[0].numpy())
             positions.append(info["position"])
-        image_gap = (obs.astype(np.float32) - goal_image.astype(np.float32)) / 255.0
-        metrics["image_distance"].append(np.linalg.norm(image_gap))
+        metrics["image_distance"].append(image_distance(obs, goal_image))
         metrics["latent_distance"].append(np.linalg.norm(vae.encode_mean(obs[None])[0] - z_g[0].numpy()))
         metrics["goal_distance"].append(info["goal_distance"])
+        metrics["hand_distance"].append(info.get("hand_distance", info["goal_distance"]))
+        metrics["puck_distance"].append(info.get("puck_distance", 0.0))
         metrics["success"].append(float(info["success"]))
+        positions += [positions[-1]] * (path_length + 1 - len(positions))
         metrics["positions"].append(np.stack(positions)[:, :2])
         metrics["goal_positions"].append(np.asarray(info["goal_position"])[:2])
     return _Evaluation(**{name: np.asarray(values) for name, values in metrics.items()})
 
 
+def image_distance(image: np.ndarray, goal_image: np.ndarray) -> float:
+    """||x - x_g||_2 over the 6912 values of two uint8 images, each value scaled to [0, 1]."""
+    return float(np.linalg.norm((image.astype(np.float32) - goal_image.astype(np.float32)) / 255.0))
+
+
 def _finetune_vae(trainer: VAETrainer, buffer: LatentReplayBuffer, config: TrainConfig, epoch: int) -> ElboTerms:
-    """k batches on the buffer's train half, re-encoding of every frame, -beta-ELBO on the other half."""
+    """k batches of next observations from the buffer's train half, re-encoding of every frame, then L
+    on the other half."""
     for _ in range(config.vae_batches):
         _check_finite(trainer.train_step(buffer.sample_frames(config.vae_batch_size, half=0)), f"epoch {epoch}", "VAE")
     trainer.vae.eval()

@@ -1,12 +1,18 @@
-"""The 48-px beta-VAE of RIG and its -beta-ELBO.
+"""The 48-px beta-VAE of RIG and its -beta-ELBO in the reference code's units.
 
-    -beta-ELBO = SSE(x, x_hat) + beta * KL(q(z|x) || N(0, I))
+    L = -beta-ELBO = w * SSE(x, x_hat) + beta * KL(q(z|x) || N(0, I))
 
 SSE sums the squared error over the 6912 values of an image (-log p(x|z) of a unit Gaussian up to
-constants); KL sums over latent dimensions; both average over the batch. This departs from the
-reference code's convention (SPEC section 2: MSE averaged over the 6912 values), on measurement: with
-the mean, the reconstruction term is ~0.03 against a KL cost of nats, and the posterior collapses
-on the navigation envs (KL -> 0.002 at beta = 1, 5 and 20 alike), so z carries nothing for the policy.
+constants) and KL over the latent dimensions; both are means over the images of a batch. w is the
+convention's weight of the reconstruction term (SPEC section 2):
+- `reference` (the default): rlkit's loss on PyTorch 1.0-1.6, where `F.mse_loss(x, x_hat,
+  reduction='elementwise_mean')` summed the squared error over the whole batch while the KL stayed a
+  batch mean. So w is that batch's size, fixed by the convention (64 in pretraining, 128 online and in
+  the test pass), not the profile's batch size: a smaller batch changes cost, never L's units.
+  L is then ~10^3 and xi in [0.1, 2] spans the rule's clip range, as in the paper.
+- `per-image` (this project's earlier convention): w = 1 in every phase. L is ~60-250, so at the
+  paper's bounds most of the xi range clips N_e to its floor; it needed beta = 5 to keep nowall's
+  posterior open.
 """
 
 from __future__ import annotations
@@ -17,20 +23,47 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 from torch import nn
-from torch.nn import functional as F
 
 IMAGE_SHAPE = (3, 48, 48)
 MIN_LOGVAR = math.log(1e-3)
 
 
 @dataclass(frozen=True)
+class ElboConvention:
+    """The weight w of the reconstruction term in L = w * SSE + beta * KL, per phase."""
+
+    name: str
+    """`reference` or `per-image`"""
+    pretrain_weight: float
+    """w while pretraining on goal images (the reference's pretraining batch, 64)"""
+    online_weight: float
+    """w while fine-tuning on the buffer each epoch (the reference's online batch, 128)"""
+    test_weight: float
+    """w of the measured L that drives the rule (the reference's test batch, 128)"""
+
+
+CONVENTIONS = {
+    "reference": ElboConvention("reference", pretrain_weight=64, online_weight=128, test_weight=128),
+    "per-image": ElboConvention("per-image", pretrain_weight=1, online_weight=1, test_weight=1),
+}
+
+
+@dataclass(frozen=True)
 class ElboTerms:
     neg_elbo: float
-    """-beta-ELBO = recon + beta * kl"""
+    """L = recon + beta * kl, in the convention's units (test weight)"""
     kl: float
-    """KL(q(z|x) || N(0, I)), summed over latent dims, mean over images"""
+    """KL(q(z|x) || N(0, I)) in nats, summed over latent dims, mean over images"""
     recon: float
-    """SSE(x, x_hat): squared error summed over an image's values, mean over images"""
+    """w * SSE: the convention's reconstruction term"""
+    sse: float
+    """SSE(x, x_hat): squared error summed over an image's values, mean over images (any convention)"""
+    beta: float
+    """the KL weight these terms were measured with"""
+
+    def neg_elbo_in(self, convention: str) -> float:
+        """L as `convention` would measure it from the same two terms."""
+        return CONVENTIONS[convention].test_weight * self.sse + self.beta * self.kl
 
 
 def to_tensor(frames: np.ndarray) -> torch.Tensor:
@@ -85,26 +118,29 @@ class ConvVAE(nn.Module):
         return out
 
 
-def beta_elbo_loss(x: torch.Tensor, x_hat: torch.Tensor, mu: torch.Tensor, logvar: torch.Tensor,
-                   beta: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(loss, recon, kl) with this module's convention (SSE, not the reference's MSE); loss = recon + beta * kl."""
-    recon = F.mse_loss(x_hat, x, reduction="sum") / x.shape[0]  # -log p(x|z) + const
+def elbo_terms(x: torch.Tensor, x_hat: torch.Tensor, mu: torch.Tensor,
+               logvar: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(SSE, KL), each a mean over the batch's images."""
+    sse = (x_hat - x).pow(2).flatten(1).sum(dim=1).mean()  # -log p(x|z) of a unit Gaussian, up to constants
     # KL(N(mu, sigma^2) || N(0, I)) = 1/2 sum_j (mu_j^2 + sigma_j^2 - log sigma_j^2 - 1)
     kl = 0.5 * (mu.pow(2) + logvar.exp() - logvar - 1.0).sum(dim=1).mean()
-    return recon + beta * kl, recon, kl
+    return sse, kl
 
 
 class VAETrainer:
-    """Adam on the beta-ELBO, and the held-out -beta-ELBO measurement (eval mode, z = mu)."""
+    """Adam on L = w * SSE + beta * KL, and the held-out L (eval mode, z = mu)."""
 
-    def __init__(self, vae: ConvVAE, beta: float, lr: float):
-        self.vae, self.beta = vae, beta
+    def __init__(self, vae: ConvVAE, beta: float, lr: float, convention: str = "reference"):
+        self.vae, self.beta, self.convention = vae, beta, CONVENTIONS[convention]
         self.optimizer = torch.optim.Adam(vae.parameters(), lr=lr, fused=True)
 
-    def train_step(self, frames: np.ndarray) -> float:
+    def train_step(self, frames: np.ndarray, pretraining: bool = False) -> float:
+        """One Adam step on a batch; returns its L (with the pretraining or the online weight)."""
         self.vae.train()
         x = to_tensor(frames)
-        loss, _, _ = beta_elbo_loss(x, *self.vae(x), beta=self.beta)
+        sse, kl = elbo_terms(x, *self.vae(x))
+        w = self.convention.pretrain_weight if pretraining else self.convention.online_weight
+        loss = w * sse + self.beta * kl
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         self.optimizer.step()
@@ -112,12 +148,12 @@ class VAETrainer:
 
     @torch.no_grad()
     def evaluate(self, batches: list[np.ndarray]) -> ElboTerms:
-        """The mean over test batches of -beta-ELBO and of its two terms."""
+        """The means over test batches of L and of its terms."""
         self.vae.eval()
-        totals = np.zeros(3)
+        totals = np.zeros(2)
         for frames in batches:
             x = to_tensor(frames)
-            loss, recon, kl = beta_elbo_loss(x, *self.vae(x, sample=False), beta=self.beta)
-            totals += (loss.item(), kl.item(), recon.item())
-        neg_elbo, kl, recon = totals / len(batches)
-        return ElboTerms(neg_elbo=float(neg_elbo), kl=float(kl), recon=float(recon))
+            totals += [term.item() for term in elbo_terms(x, *self.vae(x, sample=False))]
+        sse, kl = (float(v) for v in totals / len(batches))
+        recon = self.convention.test_weight * sse
+        return ElboTerms(neg_elbo=recon + self.beta * kl, kl=kl, recon=recon, sse=sse, beta=self.beta)

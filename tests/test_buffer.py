@@ -88,15 +88,36 @@ def test_rewards_use_current_latents():
     np.testing.assert_array_equal(batch.reward.numpy(), 0.0)
 
 
-def test_vae_halves_are_disjoint_and_stable():
+def test_vae_sees_next_observations_in_disjoint_stable_halves():
     buffer = make_buffer(capacity=60)
-    add(buffer, 30, 0)  # frame values 0..30 at absolute indices 0..30
-    add(buffer, 30, 31)  # 31..61
-    train = buffer.sample_frames(500, half=0)[:, 0, 0, 0]
-    test = buffer.sample_frames(500, half=1)[:, 0, 0, 0]
-    assert np.all(train % 2 == 0) and np.all(test % 2 == 1)
-    add(buffer, 30, 62)  # trims the first trajectory; parity follows absolute indices
-    assert np.all(buffer.sample_frames(500, half=1)[:, 0, 0, 0] % 2 == 1)
+    add(buffer, 30, 0)  # frame values 0..30: s_0 = 0, s' of transitions 0..29 = 1..30
+    add(buffer, 30, 31)  # s_0 = 31, s' = 32..61
+    halves = [set(buffer.sample_frames(2000, half=h)[:, 0, 0, 0].tolist()) for h in (0, 1)]
+    assert not halves[0] & halves[1]  # the VAE is never tested on what it trains on
+    assert halves[0] | halves[1] == set(range(1, 31)) | set(range(32, 62))  # every s', and never an s_0
+    add(buffer, 30, 62)  # trims the first trajectory: an image keeps its half (parity of absolute indices)
+    later = set(buffer.sample_frames(2000, half=1)[:, 0, 0, 0].tolist())
+    assert later & set(range(32, 62)) == halves[1] & set(range(32, 62))
+
+
+def test_terminal_flag_marks_only_the_last_transition_of_a_terminated_trajectory():
+    buffer = make_buffer()
+    add(buffer, 5, 0)
+    frames, latents = np.zeros((4, 4, 4, 3), np.uint8), np.zeros((4, D), np.float32)
+    buffer.add_trajectory(frames, latents, np.zeros((3, 2), np.float32), np.zeros(D, np.float32), terminated=True)
+    np.testing.assert_array_equal(buffer.terminal.view(), [0, 0, 0, 0, 0, 0, 0, 1])
+    batch = buffer.sample(500, 0.2, 0.5)
+    assert set(batch.done.numpy().tolist()) == {0.0, 1.0}
+
+
+def test_nbytes_counts_what_is_held_not_the_room_allocated():
+    buffer = make_buffer(capacity=40)
+    add(buffer, 40, 0)
+    held = buffer.nbytes
+    per_transition = 2 * 4 + D * 4 + 4 + 8 + 8  # action, goal, terminal, next-frame and episode indices
+    assert held == 41 * (4 * 4 * 3 + D * 4) + 40 * per_transition
+    add(buffer, 40, 100)  # replaces the first trajectory; the arrays keep their room, nbytes does not grow
+    assert buffer.nbytes == held
 
 
 def test_bad_trajectory():

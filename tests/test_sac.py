@@ -7,11 +7,11 @@ from rig.buffer import Batch
 from rig.sac import SAC
 
 
-def make_batch(n=64, d=3, action_dim=2, seed=0):
+def make_batch(n=64, d=3, action_dim=2, seed=0, done=None):
     g = torch.Generator().manual_seed(seed)
     return Batch(obs=torch.randn(n, d, generator=g), goal=torch.randn(n, d, generator=g),
                  action=torch.rand(n, action_dim, generator=g) * 2 - 1, reward=-torch.rand(n, generator=g),
-                 next_obs=torch.randn(n, d, generator=g))
+                 next_obs=torch.randn(n, d, generator=g), done=torch.zeros(n) if done is None else done)
 
 
 def make_sac(**kw):
@@ -25,27 +25,61 @@ def test_log_prob_matches_torch_distributions():
     state = torch.randn(16, 6)
     torch.manual_seed(1)
     action, log_prob = sac.policy(state)
-    mean, log_std = sac.policy.net(state).chunk(2, dim=-1)
+    mean, log_std = sac.policy.head(sac.policy.hidden(state)).chunk(2, dim=-1)
     dist = TransformedDistribution(Normal(mean, log_std.clamp(-20, 2).exp()), [TanhTransform()])
     expected = dist.log_prob(action.clamp(-1 + 1e-6, 1 - 1e-6)).sum(-1)
     torch.testing.assert_close(log_prob, expected, atol=1e-3, rtol=1e-3)
     assert torch.all(action.abs() < 1)
 
 
-def test_q_loss_is_the_bellman_error_on_a_fixed_batch():
-    sac = make_sac(q_lr=0.0, policy_lr=0.0, alpha_lr=0.0)  # no step changes the networks
-    batch = make_batch()
+def expected_q_loss(sac, batch, seed):
+    """0.5 * sum_k mean (Q_k(s, a) - y)^2 with y = r + gamma (1 - done) (min_k Q'_k(s', a') - alpha log pi(a'|s'))."""
     state = torch.cat([batch.obs, batch.goal], 1)
     next_state = torch.cat([batch.next_obs, batch.goal], 1)
+    with torch.no_grad():
+        torch.manual_seed(seed)
+        next_action, next_log_prob = sac.policy(next_state)
+        q1, q2 = sac.q_target(next_state, next_action)
+        y = batch.reward + 0.99 * (1 - batch.done) * (torch.minimum(q1, q2) - 1.0 * next_log_prob)  # alpha = 1
+        q = sac.q(state, batch.action)
+        return 0.5 * ((q[0] - y) ** 2).mean() + 0.5 * ((q[1] - y) ** 2).mean()
+
+
+def perturbed_targets(sac):
+    """Moves the target Qs away from the online Qs, so a loss that used the wrong net would show."""
+    with torch.no_grad():
+        for p in sac.q_target.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+
+
+def test_q_loss_is_the_bellman_error_against_the_target_net():
+    sac = make_sac(q_lr=0.0, policy_lr=0.0, alpha_lr=0.0)  # no step changes the networks
+    perturbed_targets(sac)
+    batch = make_batch()
+    expected = expected_q_loss(sac, batch, seed=5)
     torch.manual_seed(5)
-    next_action, next_log_prob = sac.policy(next_state)
-    q1, q2 = sac.q_target(next_state, next_action)
-    y = batch.reward + 0.99 * (torch.minimum(q1, q2) - 1.0 * next_log_prob)  # alpha = exp(0) = 1
-    q = sac.q(state, batch.action)
-    expected = 0.5 * ((q[0] - y) ** 2).mean() + 0.5 * ((q[1] - y) ** 2).mean()
+    torch.testing.assert_close(sac.update(batch).q, expected)
+
+
+def test_terminal_transitions_are_not_bootstrapped():
+    sac = make_sac(q_lr=0.0, policy_lr=0.0, alpha_lr=0.0)
+    perturbed_targets(sac)
+    done = (torch.arange(64) % 2).float()
+    batch = make_batch(done=done)
+    expected = expected_q_loss(sac, batch, seed=5)
+    assert not torch.isclose(expected, expected_q_loss(sac, make_batch(), seed=5))  # the mask matters here
     torch.manual_seed(5)
-    losses = sac.update(batch)
-    torch.testing.assert_close(losses.q, expected.detach())
+    torch.testing.assert_close(sac.update(batch).q, expected)
+
+
+def test_polyak_update_is_exact():
+    """theta' <- (1 - tau) theta' + tau theta after the gradient step, with tau = 0.01."""
+    sac = make_sac(tau=0.01)
+    perturbed_targets(sac)
+    before = [p.clone() for p in sac.q_target.parameters()]
+    sac.update(make_batch())
+    for old, online, new in zip(before, sac.q.parameters(), sac.q_target.parameters()):
+        torch.testing.assert_close(new, 0.99 * old + 0.01 * online, rtol=1e-6, atol=1e-7)
 
 
 def test_twin_qs_are_independent():
@@ -54,7 +88,7 @@ def test_twin_qs_are_independent():
     assert q.shape == (2, 10) and not torch.allclose(q[0], q[1])
 
 
-def test_updates_fit_q_and_polyak_targets():
+def test_updates_fit_q_and_targets_trail_the_online_qs():
     sac = make_sac(tau=0.5, gamma=0.0)  # y = r: a fixed regression target
     batch = make_batch()
     first = sac.update(batch)
@@ -85,3 +119,20 @@ def test_bfloat16_matches_float32_closely():
         assert sac.act(batch.obs, batch.goal).dtype == torch.float32
     torch.testing.assert_close(losses[1].q, losses[0].q, rtol=0.05, atol=0.0)
     torch.testing.assert_close(losses[1].policy, losses[0].policy, rtol=0.05, atol=0.0)
+
+
+def test_bfloat16_keeps_q_values_apart_at_large_magnitudes():
+    """Q near -200 in bfloat16 moves in steps of 1: the output layer stays float32, so Q resolves
+    the inputs' differences (a spread of about 1 here) and agrees with float32 closely."""
+    qs = {}
+    for bf16 in (False, True):
+        sac = make_sac(bf16=bf16)
+        with torch.no_grad():
+            sac.q.head.bias.fill_(-200.0)
+        g = torch.Generator().manual_seed(0)
+        state, action = torch.randn(1000, 6, generator=g), torch.rand(1000, 2, generator=g) * 2 - 1
+        with torch.no_grad(), sac._precision():
+            qs[bf16] = sac.q(state, action)
+    assert qs[True].dtype == torch.float32 and (qs[False] < -150).all()
+    assert qs[True][0].unique().numel() > 900
+    assert (qs[True] - qs[False]).abs().max() < 0.05

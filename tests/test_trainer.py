@@ -3,13 +3,19 @@ import json
 import subprocess
 import sys
 
+import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 
 from rig import trainer as trainer_module
+from rig.buffer import LatentReplayBuffer
 from rig.config import make_config
+from rig.envs import make_env
 from rig.run_dir import RunWriter
-from rig.trainer import NonFiniteLossError, train
+from rig.sac import SAC
+from rig.trainer import NonFiniteLossError, image_distance, train
+from rig.vae import ConvVAE, VAETrainer
 
 TIMING = {"explore_s", "update_s", "eval_s", "vae_s", "wall_s"}
 
@@ -43,9 +49,11 @@ def test_run_folder_contents(tmp_path):
     assert "profile smoke" in result.stderr  # the profile's values are printed with every run
     config = json.loads((tmp_path / "config.json").read_text())
     assert config["mode"] == "fixed" and config["n_e"] == 60 and config["profile"] == "smoke"
+    assert config["elbo_convention"] == "reference" and config["beta"] == 20.0
     rows = read_rows(tmp_path / "epochs.csv")
-    required = ["epoch", "n_e", "n_b", "n_theta", "neg_elbo", "kl", "recon", "image_distance", "latent_distance",
-                "goal_distance", "success", "env_steps", "grad_updates", "buffer_size", "buffer_bytes", "wall_s"]
+    required = ["epoch", "n_e", "n_b", "n_theta", "neg_elbo", "kl", "recon", "sse", "neg_elbo_reference",
+                "neg_elbo_per_image", "image_distance", "latent_distance", "goal_distance", "hand_distance",
+                "puck_distance", "success", "env_steps", "grad_updates", "buffer_size", "buffer_bytes", "wall_s"]
     assert all(key in rows[0] for key in required)
     assert [int(r["n_e"]) for r in rows] == [60] * 3 and [int(r["n_theta"]) for r in rows] == [20] * 3
     assert [int(r["env_steps"]) for r in rows] == [60, 120, 180]
@@ -61,14 +69,125 @@ def test_autotune_follows_the_previous_epochs_elbo():
     epochs = result.epochs
     assert (epochs[0].n_e, epochs[0].n_b, epochs[0].n_theta) == (config.n_e, config.n_b, config.n_theta)
     for previous, current in zip(epochs, epochs[1:]):
-        expected = min(max(int(config.xi * previous.neg_elbo), config.n_min), config.n_max)
-        expected_b = min(max(int(config.xi * previous.neg_elbo * 50), config.n_b_min), config.n_b_max)
-        assert current.n_e == current.n_theta == expected
-        assert current.n_b == expected_b
+        scaled = config.xi * previous.neg_elbo * config.count_scale  # N = clip(xi * L * s)
+        assert current.n_theta == min(max(int(scaled), config.n_min), config.n_max)
+        assert current.n_e == min(max(1 + int(scaled), config.n_min), config.n_max)
+        assert current.n_b == min(max(int(50 * scaled), config.n_b_min), config.n_b_max)
         assert current.buffer_size <= max(current.n_b, 50)
     assert len({e.n_e for e in epochs[1:]}) > 1  # really driven by the measurement
-    for e in epochs:
+    for e in epochs:  # L in the reference's units: 128 * SSE + 20 * KL, and both other ways logged
         assert e.neg_elbo == pytest.approx(e.recon + config.beta * e.kl, rel=1e-4)
+        assert e.recon == pytest.approx(128 * e.sse, rel=1e-5) and e.neg_elbo_reference == e.neg_elbo
+        assert e.neg_elbo_per_image == pytest.approx(e.sse + config.beta * e.kl, rel=1e-5)
+    assert result.pretrain == trainer_module.pretrain(config)  # the calibration sees the run's own L
+
+
+def test_per_image_convention_drives_the_rule_in_its_units():
+    config = make_config("smoke", mode="autotune", xi=1.0, epochs=2, elbo_convention="per-image", beta=5.0)
+    first = train(config).epochs[0]
+    assert first.neg_elbo == first.neg_elbo_per_image == pytest.approx(first.sse + 5.0 * first.kl, rel=1e-5)
+    assert first.neg_elbo_reference == pytest.approx(128 * first.sse + 5.0 * first.kl, rel=1e-5)
+
+
+def test_vae_fine_tunes_on_half_0_then_re_encodes_then_measures_half_1(monkeypatch):
+    """Each epoch: k train steps on the buffer's half 0, every latent re-encoded by the tuned VAE, L on half 1."""
+    events = []
+    sample_frames, refresh = LatentReplayBuffer.sample_frames, LatentReplayBuffer.refresh_latents
+    step, evaluate = VAETrainer.train_step, VAETrainer.evaluate
+
+    def spy_sample(self, batch_size, half):
+        frames = sample_frames(self, batch_size, half)
+        events.append(("sample", half, id(frames), frames))  # holding the array keeps its id unique
+        return frames
+
+    def spy_step(self, frames, pretraining=False):
+        if not pretraining:
+            events.append(("train", id(frames)))
+        return step(self, frames, pretraining)
+
+    def spy_evaluate(self, batches):
+        events.append(("evaluate", tuple(id(b) for b in batches)))
+        return evaluate(self, batches)
+
+    monkeypatch.setattr(LatentReplayBuffer, "sample_frames", spy_sample)
+    monkeypatch.setattr(LatentReplayBuffer, "refresh_latents", lambda self, encode: (events.append(("refresh",)),
+                                                                                      refresh(self, encode))[1])
+    monkeypatch.setattr(VAETrainer, "train_step", spy_step)
+    monkeypatch.setattr(VAETrainer, "evaluate", spy_evaluate)
+    config = make_config("smoke", epochs=2)
+    train(config)
+    half_of = {e[2]: e[1] for e in events if e[0] == "sample"}
+    kinds = [e[0] for e in events if e[0] != "sample"]
+    per_epoch = ["train"] * config.vae_batches + ["refresh", "evaluate"]
+    assert kinds[-2 * len(per_epoch):] == per_epoch * 2
+    trained = [e[1] for e in events if e[0] == "train"]
+    tested = [b for e in events if e[0] == "evaluate" and all(i in half_of for i in e[1]) for b in e[1]]
+    assert {half_of[i] for i in trained} == {0} and {half_of[i] for i in tested} == {1}
+    assert len(tested) == 2 * config.elbo_batches
+
+
+def test_image_distance_is_the_l2_norm_over_values_in_0_1():
+    a = np.zeros((48, 48, 3), np.uint8)
+    b = a.copy()
+    b[3, 4, 1] = 255
+    assert image_distance(a, b) == pytest.approx(1.0)
+    assert image_distance(a, np.full_like(a, 51)) == pytest.approx(0.2 * np.sqrt(6912), rel=1e-6)
+
+
+def test_evaluation_goals_are_the_envs_goal_images():
+    torch.manual_seed(0)
+    given, goals = [], []
+
+    class GoalSpy(gym.Wrapper):
+        def reset(self, **kwargs):
+            obs, info = super().reset(**kwargs)
+            given.append(info["goal_image"].copy())
+            return obs, info
+
+    env = GoalSpy(make_env("nowall"))
+    env.reset(seed=0)
+    given.clear()
+    vae, sac = ConvVAE(4), SAC(4, 2, (8,), policy_lr=0, q_lr=0, alpha_lr=0, gamma=0.99, tau=0.01)
+    act = sac.act
+    sac.act = lambda z_s, z_g, deterministic=False: (goals.append(z_g.clone()), act(z_s, z_g, deterministic))[1]
+    trainer_module._evaluate(env, vae, sac, episodes=3, path_length=50)
+    assert len(given) == 3 and len(goals) == 150
+    for episode, goal_image in enumerate(given):  # every step of an episode aims at its goal image's latent
+        expected = torch.from_numpy(vae.encode_mean(goal_image[None]))
+        assert all(torch.equal(z_g, expected) for z_g in goals[50 * episode:50 * (episode + 1)])
+
+
+class _EndsAfter10(gym.Wrapper):
+    """nowall, terminated by the env after 10 steps (e.g. a robot that leaves its workspace)."""
+
+    def reset(self, **kwargs):
+        self.steps = 0
+        return super().reset(**kwargs)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = super().step(action)
+        self.steps += 1
+        return obs, reward, terminated or self.steps == 10, truncated, info
+
+
+if "test/EndsAfter10-v0" not in gym.registry:
+    gym.register("test/EndsAfter10-v0", entry_point=lambda **kw: _EndsAfter10(make_env("nowall").unwrapped))
+
+
+def test_an_env_that_terminates_ends_its_episodes_there_and_is_not_bootstrapped_through():
+    env = make_env("test/EndsAfter10-v0")
+    env.reset(seed=0)
+    vae, sac = ConvVAE(4), SAC(4, 2, (8,), policy_lr=0, q_lr=0, alpha_lr=0, gamma=0.99, tau=0.01)
+    buffer = LatentReplayBuffer(1000, (48, 48, 3), 2, 4, np.random.default_rng(0))
+    trainer_module._explore(env, vae, sac, buffer, 35, np.random.default_rng(0))
+    # three episodes end at their 10th step (terminal), the fourth is cut after 5 steps (not terminal)
+    assert len(buffer) == 35 and len(buffer.frames) == 35 + 4
+    np.testing.assert_array_equal(np.flatnonzero(buffer.terminal.view()), [9, 19, 29])
+    evaluation = trainer_module._evaluate(env, vae, sac, episodes=2, path_length=50)
+    assert evaluation.positions.shape == (2, 51, 2)
+    assert np.all(evaluation.positions[:, 10:] == evaluation.positions[:, 10:11])  # stopped at step 10
+    result = train(make_config("smoke", env="test/EndsAfter10-v0", epochs=2))
+    assert len(result.epochs) == 2
 
 
 def test_nan_loss_names_epoch_and_loss_and_keeps_written_epochs(tmp_path, monkeypatch):

@@ -3,7 +3,9 @@ import math
 import numpy as np
 import torch
 
-from rig.vae import ConvVAE, VAETrainer, beta_elbo_loss, to_tensor
+from torch.nn import functional as F
+
+from rig.vae import CONVENTIONS, ConvVAE, VAETrainer, elbo_terms, to_tensor
 
 
 def test_shapes_and_range():
@@ -27,30 +29,71 @@ def test_to_tensor_layout():
 def test_elbo_terms():
     x = torch.rand(8, 3, 48, 48)
     zeros = torch.zeros(8, 4)
-    # perfect reconstruction and posterior = prior: -ELBO = 0
-    loss, recon, kl = beta_elbo_loss(x, x, zeros, zeros, beta=20.0)
-    assert loss.item() == 0 and recon.item() == 0 and kl.item() == 0
-    # recon: squared error summed over the 6912 values, mean over images
-    loss, recon, kl = beta_elbo_loss(x, x + 0.1, zeros, zeros, beta=20.0)
-    assert math.isclose(recon.item(), 6912 * 0.01, rel_tol=1e-4)
-    # KL of N(mu, 1) to N(0, 1) is |mu|^2 / 2, summed over dims; loss = recon + beta * KL
-    mu = torch.ones(8, 4)
-    loss, recon, kl = beta_elbo_loss(x, x, mu, zeros, beta=20.0)
-    assert math.isclose(kl.item(), 2.0, rel_tol=1e-6) and math.isclose(loss.item(), 40.0, rel_tol=1e-6)
+    # perfect reconstruction and posterior = prior: both terms 0
+    sse, kl = elbo_terms(x, x, zeros, zeros)
+    assert sse.item() == 0 and kl.item() == 0
+    # SSE: squared error summed over the 6912 values, mean over images
+    sse, _ = elbo_terms(x, x + 0.1, zeros, zeros)
+    assert math.isclose(sse.item(), 6912 * 0.01, rel_tol=1e-4)
+    # KL of N(mu, 1) to N(0, 1) is |mu|^2 / 2, summed over dims
+    _, kl = elbo_terms(x, x, torch.ones(8, 4), zeros)
+    assert math.isclose(kl.item(), 2.0, rel_tol=1e-6)
     # KL of N(0, sigma^2) with log sigma^2 = log(1e-3): 1/2 (1e-3 - log 1e-3 - 1) per dim, positive
-    _, _, kl = beta_elbo_loss(x, x, zeros, torch.full((8, 4), math.log(1e-3)), beta=1.0)
+    _, kl = elbo_terms(x, x, zeros, torch.full((8, 4), math.log(1e-3)))
     assert math.isclose(kl.item(), 4 * 0.5 * (1e-3 - math.log(1e-3) - 1), rel_tol=1e-5)
+
+
+def test_reference_units_are_rlkits_batch_summed_loss():
+    """rlkit on PyTorch 1.0-1.6: mse_loss(..., 'elementwise_mean') summed the squared error over a test batch
+    of 128 images, and added beta = 20 times the batch-mean KL. The reference convention measures exactly that,
+    whatever batch size the measurement itself uses."""
+    torch.manual_seed(0)
+    vae = ConvVAE(4)
+    frames = np.random.default_rng(0).integers(0, 256, (128, 48, 48, 3), dtype=np.uint8)
+    x = to_tensor(frames)
+    vae.eval()
+    with torch.no_grad():
+        x_hat, mu, logvar = vae(x, sample=False)
+        kl = 0.5 * (mu.pow(2) + logvar.exp() - logvar - 1).sum(dim=1).mean()
+        rlkit = F.mse_loss(x_hat, x, reduction="sum") + 20.0 * kl
+    trainer = VAETrainer(vae, beta=20.0, lr=1e-3, convention="reference")
+    terms = trainer.evaluate([frames[:32], frames[32:64], frames[64:96], frames[96:]])  # smaller batches, same L
+    assert math.isclose(terms.neg_elbo, rlkit.item(), rel_tol=1e-4)
+    assert math.isclose(terms.recon, 128 * terms.sse, rel_tol=1e-6)
+    assert math.isclose(terms.neg_elbo_in("per-image"), terms.sse + 20.0 * terms.kl, rel_tol=1e-6)
+    per_image = VAETrainer(vae, beta=20.0, lr=1e-3, convention="per-image").evaluate([frames])
+    assert math.isclose(per_image.neg_elbo, terms.neg_elbo_in("per-image"), rel_tol=1e-4)
+    assert (CONVENTIONS["reference"].pretrain_weight, CONVENTIONS["reference"].online_weight) == (64, 128)
+
+
+def test_training_weighs_reconstruction_by_the_phases_batch():
+    """Pretraining minimises 64 * SSE + beta * KL, fine-tuning 128 * SSE + beta * KL: the reference's batches."""
+    frames = np.random.default_rng(1).integers(0, 256, (16, 48, 48, 3), dtype=np.uint8)
+    losses = {}
+    for pretraining in (True, False):
+        torch.manual_seed(0)
+        vae = ConvVAE(4)
+        trainer = VAETrainer(vae, beta=20.0, lr=0.0)  # lr 0: the loss of the untouched VAE
+        torch.manual_seed(1)
+        losses[pretraining] = trainer.train_step(frames, pretraining=pretraining)
+    torch.manual_seed(0)
+    vae = ConvVAE(4)
+    vae.train()
+    torch.manual_seed(1)
+    sse, kl = elbo_terms(to_tensor(frames), *vae(to_tensor(frames)))
+    assert math.isclose(losses[True], 64 * sse.item() + 20 * kl.item(), rel_tol=1e-5)
+    assert math.isclose(losses[False], 128 * sse.item() + 20 * kl.item(), rel_tol=1e-5)
 
 
 def test_evaluation_is_deterministic_and_training_lowers_it():
     torch.manual_seed(0)
     vae = ConvVAE(4)
-    trainer = VAETrainer(vae, beta=5.0, lr=1e-3)
+    trainer = VAETrainer(vae, beta=20.0, lr=1e-3)
     rng = np.random.default_rng(0)
     frames = rng.integers(0, 256, (32, 48, 48, 3), dtype=np.uint8)
     first, again = trainer.evaluate([frames]), trainer.evaluate([frames])
     assert first == again  # z = mu in eval mode, no sampling
-    assert first.neg_elbo > 0 and math.isclose(first.neg_elbo, first.recon + 5.0 * first.kl, rel_tol=1e-5)
+    assert first.neg_elbo > 0 and math.isclose(first.neg_elbo, first.recon + 20.0 * first.kl, rel_tol=1e-5)
     for _ in range(30):
         trainer.train_step(frames)
     assert trainer.evaluate([frames]).neg_elbo < first.neg_elbo
