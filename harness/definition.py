@@ -78,7 +78,7 @@ class StudyDefinition:
     n_theta: tuple[int, int] = (100, 6000)
     """fixed-mode search range of N_theta (log scale, paper units)"""
     xi: tuple[float, float] = (0.1, 2.0)
-    """autotune-mode search range of xi (log scale; xi multiplies -ELBO and is never scaled)"""
+    """autotune-mode search range of xi (log scale; the same at every profile: the rule scales its counts)"""
     trials: int = 40
     """COMPLETE trials per TPE study (the CLI's --trials overrides)"""
     epochs: int = 50
@@ -119,8 +119,8 @@ def load(env: str) -> StudyDefinition:
 
 
 def count_scale(profile: str) -> float:
-    """The profile's N_e default over the paper's (paper 1, quick 1/10, smoke 1/60)."""
-    return make_config(profile).n_e / TrainConfig().n_e
+    """The profile's scale of every count (paper 1, quick 1/10, smoke 1/60): its config's count_scale."""
+    return make_config(profile).count_scale
 
 
 def epoch_scale(profile: str) -> float:

@@ -4,8 +4,8 @@ The objective is the mean evaluation image distance over the last `objective_epo
 few evaluation episodes per epoch (10 in the paper, 5 in quick) the last epoch alone is noisy, and a
 short window still measures where training ended rather than how fast it got there.
 
-Each trial records (user attributes): method, mode, seed, config (the resolved TrainConfig), worker
-(host:pid), series (a list per epochs.csv column, one entry per epoch), cost (totals), and after an
+Each trial records (user attributes): method, mode, seed, config (the resolved TrainConfig),
+elbo_convention (the units of its -ELBO), worker (host:pid), series (a list per epochs.csv column, one entry per epoch), cost (totals), and after an
 exception its error; as intermediate values the image distance of every epoch; as an artifact the
 evaluation trajectories (`trajectories.npz`, id in the user attribute trajectories_artifact).
 """
@@ -54,6 +54,7 @@ def _configure(trial: optuna.Trial, plan: StudyPlan, threads: int) -> TrainConfi
 def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifactStore, threads: int) -> float:
     config = _configure(trial, plan, threads)
     trial.set_user_attr("config", dataclasses.asdict(config))
+    trial.set_user_attr("elbo_convention", config.elbo_convention)  # the units of every L the trial records
     trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
     recorder = _Recorder(trial)
     wall, cpu = time.perf_counter(), time.process_time()
