@@ -38,7 +38,7 @@ SERIES = ["epoch", "env", "n_e", "n_b", "n_theta", "neg_elbo", "kl", "recon", "i
 
 
 def cli(*args, timeout=400):
-    return subprocess.run([sys.executable, "-m", "rig.cli", *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "rig_autotune", *map(str, args)], capture_output=True, text=True,
                           timeout=timeout, cwd=ROOT)
 
 
@@ -147,7 +147,7 @@ def test_optuna_dashboard_serves_the_studies(smoke):
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
-    server = subprocess.Popen([sys.executable, "-m", "rig.cli", "dashboard", "--db", str(smoke["db"]), "--port",
+    server = subprocess.Popen([sys.executable, "-m", "rig_autotune", "dashboard", "--db", str(smoke["db"]), "--port",
                                str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
     try:
         summaries = None
@@ -192,7 +192,7 @@ def test_confirm_runs_the_best_values_and_the_baselines_per_seed(smoke):
 
 def test_a_worker_killed_mid_trial_is_retried_and_the_budget_still_met(tmp_path):
     db = tmp_path / "kill.db"
-    parent = subprocess.Popen([sys.executable, "-m", "rig.cli", "study", "--env", "nowall", "--mode", "autotune",
+    parent = subprocess.Popen([sys.executable, "-m", "rig_autotune", "study", "--env", "nowall", "--mode", "autotune",
                                "--profile", "smoke", "--trials", "8", "--workers", "4", "--heartbeat", "2",
                                "--db", str(db)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                               cwd=ROOT)
@@ -223,7 +223,7 @@ def test_a_worker_killed_mid_trial_is_retried_and_the_budget_still_met(tmp_path)
 
 def test_ctrl_c_stops_the_workers_and_a_rerun_resumes(tmp_path):
     db = tmp_path / "interrupt.db"
-    args = [sys.executable, "-m", "rig.cli", "study", "--env", "nowall", "--mode", "fixed", "--profile", "smoke",
+    args = [sys.executable, "-m", "rig_autotune", "study", "--env", "nowall", "--mode", "fixed", "--profile", "smoke",
             "--trials", "4", "--workers", "2", "--db", str(db)]
     parent = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
     running = []

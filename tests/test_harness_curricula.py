@@ -18,7 +18,7 @@ def test_curriculum_definitions_load(env):
 
 def test_confirm_a_curriculum_from_scratch(tmp_path):
     db = tmp_path / "curricula.db"
-    result = subprocess.run([sys.executable, "-m", "rig.cli", "confirm", "--env", "nav-curriculum", "--profile", "smoke",
+    result = subprocess.run([sys.executable, "-m", "rig_autotune", "confirm", "--env", "nav-curriculum", "--profile", "smoke",
                              "--seeds", "1", "--workers", "2", "--db", str(db)], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr[-2000:]
     study = optuna.load_study(study_name="nav-curriculum-confirm-smoke", storage=f"sqlite:///{db}")

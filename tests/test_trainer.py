@@ -15,7 +15,7 @@ TIMING = {"explore_s", "update_s", "eval_s", "vae_s", "wall_s"}
 
 
 def run_cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "rig.cli", *args], capture_output=True, text=True, cwd=cwd)
+    return subprocess.run([sys.executable, "-m", "rig_autotune", *args], capture_output=True, text=True, cwd=cwd)
 
 
 def read_rows(path):

@@ -1,6 +1,8 @@
 """`rig-autotune`: train one run, or run the studies of the harness.
 
 Bad input exits with code 2 and one line on stderr; a loss that turns NaN exits with code 1.
+A subcommand is an `_add_<name>(subparsers)` that sets `run=` to its handler, listed in SUBCOMMANDS;
+handlers import what they drive when they run, so that `--help` stays instant.
 """
 
 from __future__ import annotations
@@ -49,7 +51,6 @@ def _add_train(subparsers) -> None:
 
 
 def _train(args) -> None:
-    # Imported here so that `--help` stays instant.
     from rig.envs import env_schedule
     from rig.run_dir import RunWriter
     from rig.trainer import NonFiniteLossError, train
@@ -250,14 +251,15 @@ def _dashboard(args) -> None:
         fail(str(error))
 
 
+SUBCOMMANDS = (_add_train, _add_study, _add_worker, _add_confirm, _add_dashboard)
+"""each adds one subcommand, in the order `--help` lists them"""
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="rig-autotune", description=__doc__.splitlines()[0])
     subparsers = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    _add_train(subparsers)
-    _add_study(subparsers)
-    _add_worker(subparsers)
-    _add_confirm(subparsers)
-    _add_dashboard(subparsers)
+    for add in SUBCOMMANDS:
+        add(subparsers)
     return parser
 
 

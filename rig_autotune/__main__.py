@@ -1,0 +1,3 @@
+from rig_autotune.cli import main
+
+main()
