@@ -45,9 +45,17 @@ def _add_train(subparsers) -> None:
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1; 0: torch's default)")
     p.add_argument("--bf16", action="store_true",
                    help="SAC's matrix products in bfloat16: several times faster at the paper's sizes on CPUs with AMX")
+    _add_elbo_args(p)
     p.add_argument("--out", type=Path, help="run folder (default: runs/ENV-MODE-PROFILE-sSEED)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=_train)
+
+
+def _add_elbo_args(p) -> None:
+    p.add_argument("--elbo-convention", choices=("reference", "per-image"),
+                   help="units of the -beta-ELBO: reference (the default: the reference code's batch-summed "
+                        "squared error, L ~ 10^3) or per-image (this project's earlier units, used with --beta 5)")
+    p.add_argument("--beta", type=float, help="KL weight of the -beta-ELBO (default 20, the reference's)")
 
 
 def _train(args) -> None:
@@ -63,7 +71,8 @@ def _train(args) -> None:
     try:
         env_schedule(args.env)
         config = make_config(args.profile, env=args.env, mode=args.mode, xi=args.xi, seed=args.seed,
-                             epochs=args.epochs, threads=args.threads, sac_bf16=args.bf16 or None, **fixed_counts)
+                             epochs=args.epochs, threads=args.threads, sac_bf16=args.bf16 or None,
+                             elbo_convention=args.elbo_convention, beta=args.beta, **fixed_counts)
         out = args.out or Path("runs") / f"{args.env}-{args.mode}-{args.profile}-s{args.seed}"
         writer = RunWriter(out, config)
     except ValueError as error:
@@ -251,7 +260,62 @@ def _dashboard(args) -> None:
         fail(str(error))
 
 
-SUBCOMMANDS = (_add_train, _add_study, _add_worker, _add_confirm, _add_dashboard)
+def _add_calibrate(subparsers) -> None:
+    p = subparsers.add_parser(
+        "calibrate", help="L after pretraining and the counts that xi values give, before a long run",
+        description="Pretrain the VAE exactly as `train` would (same env, profile and seed), then show its held-out "
+                    "-beta-ELBO L and the counts N_e, N_theta, N_b that the auto-tune rule gives from it for xi = the "
+                    "search range's ends and the paper's value for ENV. Warns when N_e sits at a bound for more than "
+                    "half of the xi search range (log scale, as TPE samples it): a study over xi would then mostly "
+                    "search the bounds.")
+    p.add_argument("--env", default="nowall", help="as for train (default: nowall)")
+    p.add_argument("--profile", default="quick", help=f"sizes and counts: {', '.join(PROFILES)} (default: quick)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--xi", type=float, action="append", help="an xi to show (repeatable; default: the range's ends "
+                                                             "and the paper's xi for ENV)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1; 0: torch's default)")
+    _add_elbo_args(p)
+    p.set_defaults(run=_calibrate)
+
+
+def _calibrate(args) -> None:
+    from harness.definition import load
+    from rig.calibrate import calibrate
+    from rig.envs import env_schedule
+
+    try:
+        env_schedule(args.env)
+        config = make_config(args.profile, env=args.env, mode="autotune", seed=args.seed, threads=args.threads,
+                             elbo_convention=args.elbo_convention, beta=args.beta)
+        try:
+            definition = load(args.env)
+        except ValueError:  # an env without a study definition: the paper's range, no paper value
+            definition = None
+        xi_range = definition.xi if definition else (0.1, 2.0)
+        paper = definition and (definition.paper or definition.given)
+        xis = tuple(args.xi or sorted({xi_range[0], xi_range[1], *([paper.xi] if paper else [])}))
+        if min(xis) <= 0:
+            raise ValueError("--xi must be > 0")
+    except ValueError as error:
+        fail(str(error))
+    print(describe(config), file=sys.stderr)
+    result = calibrate(config, xis, xi_range)
+    terms = result.pretrain
+    print(f"{args.env}, profile {args.profile}, seed {args.seed}: L = {terms.neg_elbo:.0f} after pretraining "
+          f"({config.elbo_convention} units, beta {config.beta:g}; KL {terms.kl:.1f} nats, SSE {terms.sse:.1f})")
+    print(f"{'xi':>8} {'N_e':>7} {'N_theta':>7} {'N_b':>8}   bounds N_e, N_theta [{config.n_min}, {config.n_max}], "
+          f"N_b [{config.n_b_min}, {config.n_b_max}]")
+    for row in result.rows:
+        note = "  at a bound" if row.clipped else ""
+        note += "  (the paper's xi)" if paper and row.xi == paper.xi else ""
+        print(f"{row.xi:>8.3g} {row.counts.n_e:>7} {row.counts.n_theta:>7} {row.counts.n_b:>8}{note}")
+    print(f"N_e sits at a bound for {result.clipped_share:.0%} of xi in [{xi_range[0]:g}, {xi_range[1]:g}] (log scale)")
+    if result.mostly_clipped:
+        print("rig-autotune: warning: the clips decide most of the xi range; check the -ELBO convention "
+              "(--elbo-convention) and the profile's bounds before a study", file=sys.stderr)
+
+
+SUBCOMMANDS = (_add_train, _add_calibrate, _add_study, _add_worker, _add_confirm, _add_dashboard)
 """each adds one subcommand, in the order `--help` lists them"""
 
 

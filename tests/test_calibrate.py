@@ -1,0 +1,44 @@
+import math
+import subprocess
+import sys
+
+import pytest
+
+from rig.calibrate import calibrate, clipped_share
+from rig.config import make_config
+
+
+def test_clipped_share_is_the_log_share_of_the_xi_range_outside_the_clips():
+    config = make_config("paper")  # N_e in [100, 6000], s = 1
+    # xi * 1000 < 100 for xi < 0.1: nothing of [0.1, 2] below the floor; above 6000 never
+    assert clipped_share(1000.0, config, (0.1, 2.0)) == 0.0
+    # L = 500: floor up to xi = 0.2, ceiling from xi = 12 (outside)
+    assert clipped_share(500.0, config, (0.1, 2.0)) == pytest.approx(math.log(2) / math.log(20))
+    # L = 6000: floor below xi = 0.0167, ceiling from xi = 1
+    assert clipped_share(6000.0, config, (0.1, 2.0)) == pytest.approx(math.log(2) / math.log(20))
+    # the profile's count scale: quick's bounds are a tenth, and so are its counts
+    assert clipped_share(500.0, make_config("quick"), (0.1, 2.0)) == pytest.approx(math.log(2) / math.log(20))
+    assert clipped_share(1e7, config, (0.1, 2.0)) == 1.0
+
+
+def test_calibration_applies_the_rule_to_the_runs_own_pretrained_l():
+    config = make_config("smoke", mode="autotune")
+    result = calibrate(config, (0.1, 2.0))
+    assert result.pretrain.neg_elbo > 0 and [row.xi for row in result.rows] == [0.1, 2.0]
+    scaled = 0.1 * result.pretrain.neg_elbo * config.count_scale
+    assert result.rows[0].counts.n_theta == min(max(int(scaled), config.n_min), config.n_max)
+
+
+def test_calibrate_command_shows_l_the_counts_and_warns_when_clipped():
+    result = subprocess.run([sys.executable, "-m", "rig_autotune", "calibrate", "--env", "nowall", "--profile", "smoke"],
+                            capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert "L = " in result.stdout and "(the paper's xi)" in result.stdout and "0.608" in result.stdout
+    # smoke's two pretraining passes leave L ~ 10^5: every xi of the range clips N_e to smoke's ceiling
+    assert "100% of xi in [0.1, 2]" in result.stdout and "warning: the clips decide" in result.stderr
+
+
+def test_calibrate_bad_input_is_one_line():
+    result = subprocess.run([sys.executable, "-m", "rig_autotune", "calibrate", "--xi", "-1", "--profile", "smoke"],
+                            capture_output=True, text=True)
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1 and "xi" in result.stderr
