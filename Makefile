@@ -75,3 +75,10 @@ confirm: venv system-deps
 
 dashboard: venv
 	$(VENV)/bin/rig-autotune dashboard --env $(ENV) --port $(PORT) $(WHERE)
+
+# Every experiment of SPEC section 5 at PROFILE into results/PROFILE/, in order, then the report there:
+# E1, E2's TPE studies and confirmation runs on nowall, multiwall, push and multipush (push's also give
+# E3), E4's curricula. Hours at quick on 2 cores: run it in parts; a rerun resumes where it stopped.
+.PHONY: reproduce
+reproduce: venv system-deps
+	$(PY) -m rig_autotune.reproduce --profile $(PROFILE) --workers $(WORKERS)

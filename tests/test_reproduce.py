@@ -1,0 +1,30 @@
+import subprocess
+import sys
+from pathlib import Path
+
+from rig_autotune.reproduce import plan, progress
+
+
+def test_the_quick_plan_covers_every_experiment_in_order():
+    steps = plan("quick", Path("results/quick"), workers=4)
+    names = [s.name.split(":")[0] for s in steps]
+    assert names == ["E1", "E2 nowall", "E2 nowall", "E2 multiwall", "E2 multiwall", "E2 push", "E2 push",
+                     "E2 multipush", "E2 multipush", "E4 nav-curriculum", "E4 robot-curriculum", "the report"]
+    # 40 TPE trials per mode; 10 seeds x (best fixed, best xi, 3 limited baselines); 10 x 2 per curriculum
+    assert [s.trials for s in steps[1:]] == [80, 50] * 4 + [20, 20, 0]
+    assert all(s.db.parent == Path("results/quick") for s in steps)
+    assert set(steps[-1].command[steps[-1].command.index("--db") + 1:]) == {str(s.db) for s in steps[:-1]}
+
+
+def test_a_small_plan_runs_every_step_and_a_rerun_runs_none(tmp_path):
+    args = [sys.executable, "-m", "rig_autotune.reproduce", "--profile", "smoke", "--out", str(tmp_path),
+            "--workers", "2", "--envs", "nowall", "--curricula", "--no-e1", "--trials", "1", "--seeds", "1"]
+    first = subprocess.run(args, capture_output=True, text=True, timeout=900)
+    assert first.returncode == 0, first.stderr[-2000:]
+    steps = plan("smoke", tmp_path, 2, ("nowall",), (), False, 1, 1)
+    assert [progress(s, "smoke").done for s in steps] == [2, 5, 0]
+    assert (tmp_path / "REPORT.md").exists() and any((tmp_path / "figures").glob("*.png"))
+    again = subprocess.run(args, capture_output=True, text=True, timeout=900)
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert "joined" not in again.stderr  # no worker was started: every study step was already done
+    assert "plan 7/7 trials" in again.stderr
