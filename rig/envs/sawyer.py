@@ -1,0 +1,146 @@
+"""The Sawyer arm drawn in the robot envs, and the inverse kinematics that poses it.
+
+The kinematic chain (link frames, joint axes, inertias) is Metaworld 3.1.1's `xyz_base.xml`, the
+maintained descendant of multiworld's Sawyer that the reference's envs use; the link meshes are convex
+hulls of its meshes (`scripts/vendor_sawyer_meshes.py`, MIT licence in assets/sawyer/LICENSE). The
+gripper is closed: two fingers, as the reference's push and reach keep it.
+
+The arm is drawn, not simulated: after every physics step `ArmPoser` turns its joints so that the
+gripper sits at the simulated hand and points down (the reference's mocap orientation). Joint j2, the
+upper arm's roll, stays at the reference's initial angle, so six joints meet the six-dof pose and a hand
+position has one arm pose, whatever path led there: the image of a state is a function of the state,
+and a goal image can be reached exactly (the reference drags its 7-dof arm by a weld, whose elbow drifts).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from rig.envs import mujoco_gl
+
+mujoco_gl.select()  # must precede the first `import mujoco`
+
+import mujoco  # noqa: E402
+
+ASSETS = Path(__file__).resolve().parent / "assets" / "sawyer"
+MESHES = ("base", "l0", "head", "l1", "l2", "l3", "l4", "l5", "l6", "eGripperBase")
+JOINTS = tuple(f"right_j{i}" for i in range(7))
+# Sawyer's joint ranges in Metaworld's model; the arm's joints are left unlimited in the scene (nothing
+# simulates them) and a test checks that the poses stay inside these.
+JOINT_RANGES = ((-3.0503, 3.0503), (-3.8, -0.5), (-3.0426, 3.0426), (-3.0439, 3.0439),
+                (-2.9761, 2.9761), (-2.9761, 2.9761), (-4.7124, 4.7124))
+# multiworld's initial arm angles (sawyer_push_nips.py): the seed the first pose is solved from.
+REST = np.array([1.78026069, -0.684415781, -0.154549231, 2.30672090, 1.93111471, 0.127854012, 1.49353907])
+HELD = 2  # index of the joint kept at REST (j2)
+GRIPPER_DOWN = np.array([1.0, 0.0, 1.0, 0.0]) / np.sqrt(2.0)  # the reference's mocap quaternion
+ARM_RGBA = "0.6 0.1 0.1 1"
+FINGER_HALF = (0.045, 0.005, 0.008)  # half-sizes: down, across, along the finger
+FINGER_OFFSET = 0.008  # each finger's centre from the gripper's axis
+
+ASSET_XML = "".join(f'<mesh name="{name}" file="{ASSETS / name}.stl"/>' for name in MESHES)
+# Metaworld's chain, down to `right_hand`; the gripper frame below it (Metaworld's `hand` body) has its
+# origin between the fingers, half their length above the tips. Bodies without a joint need no inertial.
+ARM_XML = f"""
+<body name="right_arm_base_link" childclass="sawyer">
+  <geom mesh="base"/>
+  <body name="right_l0" pos="0 0 0.08">
+    <inertial pos="0.024366 0.010969 0.14363" quat="0.894823 0.00899958 -0.170275 0.412573" mass="5.3213" diaginertia="0.0651588 0.0510944 0.0186218"/>
+    <joint name="right_j0" axis="0 0 1"/>
+    <geom mesh="l0"/>
+    <body name="head" pos="0 0 0.2965"><geom mesh="head"/></body>
+    <body name="right_l1" pos="0.081 0.05 0.237" quat="0.5 -0.5 0.5 0.5">
+      <inertial pos="-0.0030849 -0.026811 0.092521" quat="0.424888 0.891987 0.132364 -0.0794296" mass="4.505" diaginertia="0.0224339 0.0221624 0.0097097"/>
+      <joint name="right_j1" axis="0 0 1"/>
+      <geom mesh="l1"/>
+      <body name="right_l2" pos="0 -0.14 0.1425" quat="0.707107 0.707107 0 0">
+        <inertial pos="-0.00016044 -0.014967 0.13582" quat="0.707831 -0.0524761 0.0516007 0.702537" mass="1.745" diaginertia="0.0257928 0.025506 0.00292515"/>
+        <joint name="right_j2" axis="0 0 1"/>
+        <geom mesh="l2"/>
+        <body name="right_l3" pos="0 -0.042 0.26" quat="0.707107 -0.707107 0 0">
+          <inertial pos="-0.0048135 -0.0281 -0.084154" quat="0.902999 0.385391 -0.0880901 0.168247" mass="2.5097" diaginertia="0.0102404 0.0096997 0.00369622"/>
+          <joint name="right_j3" axis="0 0 1"/>
+          <geom mesh="l3"/>
+          <body name="right_l4" pos="0 -0.125 -0.1265" quat="0.707107 0.707107 0 0">
+            <inertial pos="-0.0018844 0.0069001 0.1341" quat="0.803612 0.031257 -0.0298334 0.593582" mass="1.1136" diaginertia="0.0136549 0.0135493 0.00127353"/>
+            <joint name="right_j4" axis="0 0 1"/>
+            <geom mesh="l4"/>
+            <body name="right_l5" pos="0 0.031 0.275" quat="0.707107 -0.707107 0 0">
+              <inertial pos="0.0061133 -0.023697 0.076416" quat="0.404076 0.9135 0.0473125 0.00158335" mass="1.5625" diaginertia="0.00474131 0.00422857 0.00190672"/>
+              <joint name="right_j5" axis="0 0 1"/>
+              <geom mesh="l5"/>
+              <body name="right_l6" pos="0 -0.11 0.1053" quat="0.0616248 0.06163 -0.704416 0.704416">
+                <inertial pos="-8.0726e-06 0.0085838 -0.0049566" quat="0.479044 0.515636 -0.513069 0.491322" mass="0.3292" diaginertia="0.000360258 0.000311068 0.000214974"/>
+                <joint name="right_j6" axis="0 0 1"/>
+                <geom mesh="l6"/>
+                <body name="right_hand" pos="0 0 0.0245" quat="0.707107 0 0 0.707107">
+                  <geom mesh="eGripperBase" pos="0 0 0.03"/>
+                  <geom type="cylinder" size="0.035 0.014" pos="0 0 0.015" rgba="0.1 0.1 0.1 1"/>
+                  <body name="gripper" pos="0 0 0.12" quat="-1 0 1 0">
+                    <geom type="box" pos="0 {-FINGER_OFFSET} 0" size="{' '.join(map(str, FINGER_HALF))}" rgba="0.25 0.25 0.25 1"/>
+                    <geom type="box" pos="0 {FINGER_OFFSET} 0" size="{' '.join(map(str, FINGER_HALF))}" rgba="0.25 0.25 0.25 1"/>
+                  </body>
+                </body>
+              </body>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+  </body>
+</body>"""
+ARM_DEFAULT_XML = f"""
+<default class="sawyer">
+  <geom type="mesh" group="1" contype="0" conaffinity="0" rgba="{ARM_RGBA}"/>
+</default>"""
+
+
+class ArmPoser:
+    """Sets the arm's joints in an MjData of a scene holding ARM_XML so that the gripper frame is at a
+    point, pointing down: damped Newton steps on the six free joints."""
+
+    TOLERANCE = 1e-9  # of the pose error (metres and radians) at which a pose is taken
+    MAX_ITERATIONS = 60
+    MAX_STEP = 0.3  # radians per joint per iteration: far targets converge instead of overshooting
+    DAMPING = 1e-8
+
+    def __init__(self, model: mujoco.MjModel, home: np.ndarray):
+        self.model = model
+        self.qpos = np.array([model.jnt_qposadr[model.joint(name).id] for name in JOINTS])
+        dofs = np.array([model.jnt_dofadr[model.joint(name).id] for name in JOINTS])
+        self.free = np.delete(np.arange(len(JOINTS)), HELD)
+        self.free_dofs = dofs[self.free]
+        self.body = model.body("gripper").id
+        self._jacp = np.zeros((3, model.nv))
+        self._jacr = np.zeros((3, model.nv))
+        self._error = np.zeros(6)
+        self._quat = np.zeros(4)
+        self._delta = np.zeros(4)
+        scratch = mujoco.MjData(model)
+        scratch.qpos[self.qpos] = REST
+        self.pose(scratch, home)
+        self.home = scratch.qpos[self.qpos].copy()
+        """joint angles with the gripper at `home`: the seed of `pose(..., from_home=True)`"""
+
+    def pose(self, data: mujoco.MjData, point, from_home: bool = False) -> None:
+        """Turn the arm's joints in `data` (from their present angles, or from `home`) until the gripper is
+        at `point`; leaves `data`'s kinematics computed for the arm's new angles."""
+        if from_home:
+            data.qpos[self.qpos] = self.home
+        model, error = self.model, self._error
+        for _ in range(self.MAX_ITERATIONS):
+            mujoco.mj_kinematics(model, data)
+            error[:3] = point - data.xpos[self.body]
+            mujoco.mju_negQuat(self._quat, data.xquat[self.body])
+            mujoco.mju_mulQuat(self._delta, GRIPPER_DOWN, self._quat)
+            mujoco.mju_quat2Vel(error[3:], self._delta, 1.0)
+            if error @ error < self.TOLERANCE**2:
+                return
+            mujoco.mj_comPos(model, data)
+            mujoco.mj_jacBody(model, data, self._jacp, self._jacr, self.body)
+            jacobian = np.vstack([self._jacp[:, self.free_dofs], self._jacr[:, self.free_dofs]])
+            step = np.linalg.solve(jacobian.T @ jacobian + self.DAMPING * np.eye(6), jacobian.T @ error)
+            step *= min(1.0, self.MAX_STEP / np.abs(step).max())
+            data.qpos[self.qpos[self.free]] += step
+        raise RuntimeError(f"the arm cannot put its gripper at {np.round(point, 3).tolist()}")
