@@ -1,6 +1,9 @@
-"""The MuJoCo robot envs: gymnasium conformance, determinism, images, pushing, goals, the hand box."""
+"""The MuJoCo robot envs: gymnasium conformance, determinism, images, pushing, goals (reachable, in view),
+the hand box, the arm."""
 
 from __future__ import annotations
+
+import itertools
 
 import gymnasium as gym
 import numpy as np
@@ -8,8 +11,11 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import rig.envs  # noqa: F401 - registers the ids
-from rig.envs import ENV_IDS, MAX_PATH_LENGTH, make_env, mujoco_gl
-from rig.envs.robot import GOAL_SEPARATION, HAND_Z, RobotEnv
+from rig.envs import ENV_IDS, MAX_PATH_LENGTH, make_env, mujoco_gl, sawyer
+from rig.envs.robot import (FINGER_RADIUS, GOAL_SEPARATION, HAND_Z, IMAGE_SIZE, PUCK_RADIUS, PUSH_REACH, TASKS,
+                            RobotEnv, push_gap)
+
+import mujoco  # noqa: E402 - after rig.envs.robot has chosen MUJOCO_GL
 
 IDS = ["rig/Reach-v0", "rig/Push-v0", "rig/MultiPush-v0"]
 INFO_KEYS = {"goal_distance", "hand_distance", "puck_distance", "success", "position", "goal_position"}
@@ -137,8 +143,93 @@ def test_goal_ranges(make):
 
     env = make("push")
     goals = np.array([[*env.reset(seed=s)[1]["goal_position"], *env.goal_pucks[0]] for s in range(200)])
-    assert goals.min(axis=0) == pytest.approx([-0.1, 0.55, -0.2, 0.5], abs=0.02)
-    assert goals.max(axis=0) == pytest.approx([0.1, 0.65, 0.2, 0.7], abs=0.02)
+    hand = TASKS["push"]
+    assert goals.min(axis=0) == pytest.approx([*hand.hand_low[:2], -0.2, 0.5], abs=0.02)
+    assert goals.max(axis=0) == pytest.approx([*hand.hand_high[:2], 0.2, 0.7], abs=0.02)
+
+
+def _goals(env: RobotEnv, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """`count` goals (hand xyz, pucks xy) as reset samples them."""
+    env.reset(seed=0)
+    goals = [env._sample_goal() for _ in range(count)]
+    return np.array([hand for hand, _ in goals]), np.array([pucks for _, pucks in goals])
+
+
+@pytest.mark.parametrize("task", ["reach", "push", "multipush"])
+def test_every_goal_reachable(make, task):
+    env = make(task)
+    hands, pucks = _goals(env, 1000)
+    # The hand goal is in the hand box, which the mocap is clipped to.
+    assert np.all(hands >= env.hand_low) and np.all(hands <= env.hand_high)
+    for i in range(env.n_pucks):
+        # A hand in its box can touch the puck's far side at the goal: it can push it there.
+        assert push_gap(pucks[:, i], env.hand_low, env.hand_high).max() < PUSH_REACH
+        # The hand goal is outside the puck, and the pucks' goals are apart.
+        assert np.linalg.norm(hands[:, :2] - pucks[:, i], axis=1).min() > PUCK_RADIUS + FINGER_RADIUS
+        for j in range(i):
+            assert np.linalg.norm(pucks[:, i] - pucks[:, j], axis=1).min() >= 2 * PUCK_RADIUS
+
+
+def _pixels(env: RobotEnv, points: np.ndarray) -> np.ndarray:
+    """(column, row) in the 48x48 image of world points, through the camera MuJoCo renders with."""
+    env.render()
+    scene = env._renderer.scene
+    camera = mujoco.mjv_averageCamera(scene.camera[0], scene.camera[1])  # the eyes' mean: mono rendering
+    forward, up = np.array(camera.forward), np.array(camera.up)
+    relative = points - np.array(camera.pos)
+    scale = camera.frustum_near / camera.frustum_top / (relative @ forward)  # square image: top = half-width
+    return (1 + np.stack([relative @ np.cross(forward, up), -(relative @ up)], axis=-1) * scale[:, None]) * IMAGE_SIZE / 2
+
+
+@pytest.mark.parametrize("task", ["reach", "push", "multipush"])
+def test_every_goal_in_view(make, task):
+    """The default camera sees the whole fingers at every corner of the hand box and whole pucks at every
+    corner of their goal boxes."""
+    env = make(task)
+    finger = np.array(list(itertools.product((-0.01, 0.01), (-0.015, 0.015), (-0.045, 0.045))))
+    points = [corner + finger for corner in itertools.product(*zip(env.hand_low, env.hand_high))]
+    rim = np.array(list(itertools.product((-PUCK_RADIUS, PUCK_RADIUS), repeat=2)))
+    for low, high in env.puck_goal_ranges:
+        for corner in itertools.product(*zip(low, high)):
+            points += [np.column_stack([corner + rim, np.full(len(rim), z)]) for z in (0.0, 0.042)]
+    pixels = _pixels(env, np.vstack(points))
+    assert pixels.min() > 0.5 and pixels.max() < IMAGE_SIZE - 0.5
+
+
+def test_objects_large_in_the_image(make):
+    """At the far edge of the goals a puck still covers dozens of pixels, and the arm many more."""
+    env = make("multipush")
+    renderer = mujoco.Renderer(env.model, IMAGE_SIZE, IMAGE_SIZE)
+    renderer.enable_segmentation_rendering()
+    env.set_positions((0.0, env.hand_high[1], HAND_Z), [(0.2, 0.5), (-0.2, 0.5)])
+    renderer.update_scene(env.data, camera=env.camera)
+    bodies = env.model.geom_bodyid[renderer.render()[..., 0]]
+    renderer.close()
+    for i in range(env.n_pucks):
+        assert (bodies == env.model.body(f"puck{i}").id).sum() >= 20
+    arm = np.isin(bodies, [env.model.body(name).id for name in ("right_l4", "right_l5", "right_l6", "right_hand")])
+    assert arm.sum() >= 100
+    assert (bodies == env.model.body("gripper").id).sum() >= 4  # the fingers
+
+
+@pytest.mark.parametrize("task", ["reach", "push"])
+def test_arm_holds_the_hand(make, task):
+    """After any path the gripper is at the hand, pointing down, in the Sawyer's joint ranges, in the one
+    pose a state has (the goal image's)."""
+    env = make(task)
+    env.reset(seed=2)
+    rng = np.random.default_rng(2)
+    gripper = env.model.body("gripper").id
+    arm = env.arm.qpos
+    low, high = np.array(sawyer.JOINT_RANGES).T
+    for action in [*rng.uniform(-1, 1, (60, 3)), *np.tile([1.0, 1.0, 1.0], (15, 1))]:
+        env.step(action)
+        np.testing.assert_allclose(env.data.xpos[gripper], env.hand_position, atol=1e-8)
+        assert abs(np.dot(env.data.xquat[gripper], sawyer.GRIPPER_DOWN)) == pytest.approx(1.0, abs=1e-8)
+        assert np.all(env.data.qpos[arm] > low) and np.all(env.data.qpos[arm] < high)
+    tracked = env.data.qpos[arm].copy()
+    env.set_positions(env.hand_position, env.puck_positions)
+    np.testing.assert_allclose(env.data.qpos[arm], tracked, atol=1e-6)
 
 
 @pytest.mark.parametrize("task", ["reach", "push", "multipush"])
@@ -173,6 +264,8 @@ def test_workspace_scale_and_camera(make):
     np.testing.assert_allclose((large.hand_low + large.hand_high) / 2, (base.hand_low + base.hand_high) / 2)
     with pytest.raises(ValueError, match="inside a puck"):
         make("push", workspace_scale=0.5)  # the hand would start inside the puck
+    with pytest.raises(ValueError, match="beyond the hand's reach"):
+        make("push", workspace_scale=2.0)  # the puck goal box's corners would leave the hand's reach
     turned = make("reach", camera_azimuth=240.0, camera_elevation=-60.0, camera_distance=0.5)
     obs_base, _ = base.reset(seed=0)
     obs_turned, _ = turned.reset(seed=0)

@@ -1,25 +1,32 @@
-"""Sawyer-lineage table-top tasks (reach, push, multipush) on MuJoCo's official bindings.
+"""Sawyer table-top tasks (reach, push, multipush) on MuJoCo's official bindings.
 
-The scene is written here: a table, an end effector (a red block with a short finger) welded to a
-mocap body, and for push one puck, for multipush two. An action is a mocap position delta,
-action * 0.02 m, clipped to the hand box; each env step runs FRAME_SKIP physics substeps so the
-welded hand settles on the mocap (it lags it by about a millimetre).
+The scene is written here: a table, a Sawyer arm (rig.envs.sawyer), a hand welded to a mocap body,
+and for push one puck, for multipush two. An action is a mocap position delta, action * 0.02 m,
+clipped to the hand box; each env step runs FRAME_SKIP physics substeps so the welded hand settles on
+the mocap (it lags it by about a millimetre), then poses the arm so that its gripper is at the hand.
+The hand's position is the point between the gripper's fingers, half their length above the tips.
 
 One action space for every task, Box(-1, 1, (3,)), so a curriculum reach -> push -> multipush keeps
 its policy: push and multipush fix the hand height at HAND_Z (their hand box is flat in z), so the
 z component of the action is ignored there.
 
-The pucks slide on x/y joints a few millimetres above the table: the table is drawn but not
-simulated as a contact, the joints' friction loss and damping stand in for table friction. That
-keeps the pucks flat, the physics cheap and a goal state exact to set. All motion is planar, so a
-puck collides as a sphere of its radius at its centre, a height the finger spans (the cylinder's
-outline there): sphere-capsule and sphere-sphere contacts are exact, where the general convex
-collider gave tilted normals that sent a head-on push sideways.
+The simulated hand is an invisible capsule the size of the closed fingers, on x/y/z slide joints; the
+arm only draws it. The pucks slide on x/y joints a few millimetres above the table: the table is drawn
+but not simulated as a contact, the joints' friction loss and damping stand in for table friction.
+That keeps the pucks flat, the physics cheap and a goal state exact to set. All motion is planar, so a
+puck collides as a sphere of its radius at its centre, a height the finger capsule spans (the
+cylinder's outline there): sphere-capsule and sphere-sphere contacts are exact, where the general
+convex collider gave tilted normals that sent a head-on push sideways.
+
+Every goal is reachable: a puck goal lies within PUSH_REACH (puck radius + finger radius) of the hand
+box, so a hand in its box can push a puck there (`push_gap`), and the goals of the hand and the pucks
+keep GOAL_SEPARATION apart, so no goal puts the hand inside a puck or two pucks in each other.
 
 Observations are 48x48x3 uint8 images from a free camera (lookat, distance, elevation, azimuth are
-parameters); `workspace_scale` scales the hand box and the goal ranges in x and y around their
-centres (reach's z range and the pucks' starts stay). Rendering is kept cheap for software OpenGL:
-no shadows, reflections, skybox or multisampling, and a 48x48 offscreen buffer.
+parameters); the default sees every goal of every task with the arm and the pucks as its main content.
+`workspace_scale` scales the hand box and the goal ranges in x and y around their centres (reach's z
+range and the pucks' starts stay). Rendering is kept cheap for software OpenGL: 124-triangle link
+meshes, no shadows, reflections, skybox or multisampling, and a 48x48 offscreen buffer.
 """
 
 from __future__ import annotations
@@ -36,24 +43,36 @@ mujoco_gl.select()  # must precede the first `import mujoco`
 
 import mujoco  # noqa: E402
 
+from rig.envs import sawyer  # noqa: E402
+
 IMAGE_SIZE = 48
 ACTION_SCALE = 0.02  # metres per unit action per step
 FRAME_SKIP = 10  # physics substeps (of TIMESTEP) per env step
 TIMESTEP = 0.002
-HAND_Z = 0.06  # push and multipush hand height
+HAND_Z = 0.06  # push and multipush hand height: the fingers span the pucks' height
+HAND_MASS = 1.0
 PUCK_RADIUS = 0.04
-# Thin enough that the hand, starting at y = 0.55 in front of the puck at (0, 0.6), clears it by 3 mm.
-FINGER_RADIUS = 0.007
+# The closed fingers' half-width, rounded up: the capsule covers them, from the puck's centre height up.
+FINGER_RADIUS = 0.015
 PUCK_HALF_HEIGHT = 0.02
 PUCK_MASS = 0.1
+PUSH_REACH = PUCK_RADIUS + FINGER_RADIUS  # a hand in its box can push a puck's centre this far past it
 # Table friction, on the pucks' joints: the damping (time constant 0.0125 s) stops a hit puck within
 # about a centimetre, so a puck goes where the hand pushes it rather than gliding off.
 PUCK_DAMPING = 8.0
 PUCK_FRICTION = 0.5  # N, about mu 0.5 at the puck's weight
 SUCCESS_DISTANCE = 0.06  # on goal_distance = hand distance + puck distances
-GOAL_SEPARATION = 0.08  # multipush: every pair of goal positions at least this far apart
-CAMERA = {"lookat": (0.0, 0.85, 0.2), "distance": 0.3, "elevation": -45.0, "azimuth": 270.0}
+GOAL_SEPARATION = 0.08  # push, multipush: every pair of goal positions (hand and pucks) this far apart
+# The reference's view direction (multiworld's sawyer_init_camera_zoomed_in: elevation -45, azimuth
+# 270), centred on the goals, from just far enough that reach's whole box (fingers included) and the
+# pucks at their goals' corners are in the frame. The field of view is narrower than the reference's 45
+# degrees: the scale then varies less with depth and a puck at the far edge is 6.2 px across, not 4.9.
+CAMERA = {"lookat": (0.0, 0.57, 0.1), "distance": 1.3, "elevation": -45.0, "azimuth": 270.0}
+FOVY = 25.0
 PUCK_COLORS = ("0.1 0.3 0.9 1", "0.1 0.75 0.2 1")
+# The push hand box is the puck goal box inset by this on every side: a goal in a corner of the puck
+# box lies 0.035 * sqrt(2) = 0.049 m from the hand box's corner, inside PUSH_REACH.
+PUSH_INSET = 0.035
 
 
 @dataclass(frozen=True)
@@ -68,16 +87,18 @@ class Task:
     separation: float = 0.0
 
 
-# SPEC section 4. Multipush's y range [0.5, 0.7] is read as the pucks'; its hand goal keeps to the
-# hand box's y so that the hand goal can be reached.
+# SPEC section 4's reach box and puck goals (multiworld's SawyerXYZEnv hand box and its 40 x 20 cm puck
+# goal space); the push hand box is widened to the puck goals it must reach (README, departures).
+_PUSH_HAND = ((-0.2 + PUSH_INSET, 0.5 + PUSH_INSET, HAND_Z), (0.2 - PUSH_INSET, 0.7 - PUSH_INSET, HAND_Z))
 TASKS = {
     "reach": Task((-0.2, 0.55, 0.05), (0.2, 0.75, 0.3), (-0.2, 0.55), (0.2, 0.75)),
     "push": Task(
-        (-0.1, 0.55, HAND_Z), (0.1, 0.65, HAND_Z), (-0.1, 0.55), (0.1, 0.65),
+        *_PUSH_HAND, _PUSH_HAND[0][:2], _PUSH_HAND[1][:2],
         puck_starts=((0.0, 0.6),), puck_goal_lows=((-0.2, 0.5),), puck_goal_highs=((0.2, 0.7),),
+        separation=GOAL_SEPARATION,
     ),
     "multipush": Task(
-        (-0.1, 0.55, HAND_Z), (0.1, 0.65, HAND_Z), (-0.05, 0.55), (0.05, 0.65),
+        *_PUSH_HAND, (-0.05, _PUSH_HAND[0][1]), (0.05, _PUSH_HAND[1][1]),
         puck_starts=((0.05, 0.6), (-0.05, 0.6)),
         puck_goal_lows=((0.0, 0.5), (-0.2, 0.5)), puck_goal_highs=((0.2, 0.7), (0.0, 0.7)),
         separation=GOAL_SEPARATION,
@@ -85,8 +106,16 @@ TASKS = {
 }
 
 
+def push_gap(points, hand_low, hand_high) -> np.ndarray:
+    """How far each xy point lies outside the xy rectangle of the hand box (0 inside): a puck centre
+    there can be pushed by a hand in the box if this is below PUSH_REACH."""
+    points = np.asarray(points, dtype=np.float64)
+    outside = np.maximum(np.asarray(hand_low)[:2] - points, 0) + np.maximum(points - np.asarray(hand_high)[:2], 0)
+    return np.linalg.norm(outside, axis=-1)
+
+
 def scene_xml(n_pucks: int) -> str:
-    """The MJCF scene. Every body sits at the origin so that joint positions are world positions."""
+    """The MJCF scene. The hand and puck bodies sit at the origin so that joint positions are world positions."""
     pucks = "".join(
         f"""
     <body name="puck{i}" pos="0 0 {PUCK_HALF_HEIGHT + 0.002}">
@@ -97,29 +126,34 @@ def scene_xml(n_pucks: int) -> str:
     </body>"""
         for i in range(n_pucks)
     )
-    # No gravity: nothing has a vertical degree of freedom but the hand, which the weld holds.
+    # The finger capsule reaches from the fingers' middle down to the pucks' centre height (at HAND_Z).
+    finger_low = PUCK_HALF_HEIGHT + 0.002 - HAND_Z
+    # No gravity: nothing has a vertical degree of freedom but the hand, which the weld holds; the arm's
+    # joints have no forces on them and keep the angles ArmPoser sets. The table reaches past the view's
+    # top edge (the robot stands on it).
     return f"""
-<mujoco model="rig_robot">
+<mujoco model="rig_sawyer">
   <option timestep="{TIMESTEP}" gravity="0 0 0"/>
   <visual>
-    <global offwidth="{IMAGE_SIZE}" offheight="{IMAGE_SIZE}" fovy="45"/>
-    <quality shadowsize="0" offsamples="0"/>
+    <global offwidth="{IMAGE_SIZE}" offheight="{IMAGE_SIZE}" fovy="{FOVY}"/>
+    <quality shadowsize="0" offsamples="0" numslices="16" numstacks="2" numquads="1"/>
     <headlight ambient="0.45 0.45 0.45" diffuse="0.6 0.6 0.6" specular="0 0 0"/>
   </visual>
+  <asset>{sawyer.ASSET_XML}</asset>
   <default>
-    <geom contype="0" conaffinity="0" friction="0.5 0.005 0.0001"/>
+    <geom contype="0" conaffinity="0" friction="0.5 0.005 0.0001"/>{sawyer.ARM_DEFAULT_XML}
   </default>
   <worldbody>
-    <geom name="table" type="box" pos="0 0.6 -0.02" size="0.7 0.7 0.02" rgba="0.82 0.78 0.7 1"/>
+    <geom name="table" type="box" pos="0 0.4 -0.02" size="1.2 1.2 0.02" rgba="0.82 0.78 0.7 1"/>
     <body name="mocap" mocap="true"/>
     <body name="hand">
       <joint name="hand_x" type="slide" axis="1 0 0" damping="5"/>
       <joint name="hand_y" type="slide" axis="0 1 0" damping="5"/>
       <joint name="hand_z" type="slide" axis="0 0 1" damping="5"/>
-      <geom name="hand" type="box" pos="0 0 0.02" size="0.022 0.022 0.015" mass="1" rgba="0.85 0.1 0.1 1"/>
-      <geom name="finger" type="capsule" fromto="0 0 0.005 0 0 -0.04" size="{FINGER_RADIUS}" mass="0.1"
-            rgba="0.25 0.25 0.25 1" contype="1" conaffinity="1"/>
-    </body>{pucks}
+      <inertial pos="0 0 0" mass="{HAND_MASS}" diaginertia="1e-4 1e-4 1e-4"/>
+      <geom name="finger" type="capsule" fromto="0 0 0 0 0 {finger_low}" size="{FINGER_RADIUS}"
+            group="3" contype="1" conaffinity="1"/>
+    </body>{pucks}{sawyer.ARM_XML}
   </worldbody>
   <equality>
     <weld body1="mocap" body2="hand" solref="{2 * TIMESTEP} 1"/>
@@ -173,12 +207,18 @@ class RobotEnv(gym.Env):
         if self.n_pucks:
             self.hand_start[1] = self.hand_low[1]
         self.puck_starts = np.array(spec.puck_starts, dtype=np.float64).reshape(-1, 2)
-        clearance = np.linalg.norm(self.puck_starts - self.hand_start[:2], axis=1) - PUCK_RADIUS - FINGER_RADIUS
+        clearance = np.linalg.norm(self.puck_starts - self.hand_start[:2], axis=1) - PUSH_REACH
         if np.any(clearance <= 0):
             raise ValueError(f"workspace_scale {workspace_scale} starts the hand inside a puck in {task}")
+        corners = [np.array(np.meshgrid(*zip(lo, hi))).reshape(2, -1).T for lo, hi in self.puck_goal_ranges]
+        if corners and push_gap(np.vstack(corners), self.hand_low, self.hand_high).max() >= PUSH_REACH:
+            raise ValueError(f"workspace_scale {workspace_scale} puts puck goals beyond the hand's reach in {task}")
 
         self.model = mujoco.MjModel.from_xml_string(scene_xml(self.n_pucks))
         self.data = mujoco.MjData(self.model)
+        self._pucks = slice(3, 3 + 2 * self.n_pucks)  # qpos: the hand's x, y, z, each puck's x, y, the arm's
+        # The arm's seed pose: the gripper at the middle of the hand box.
+        self.arm = sawyer.ArmPoser(self.model, (self.hand_low + self.hand_high) / 2)
         self._goal_data = mujoco.MjData(self.model)  # scratch state the goal image is rendered from
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
@@ -200,19 +240,20 @@ class RobotEnv(gym.Env):
 
     @property
     def puck_positions(self) -> np.ndarray:
-        return self.data.qpos[3:].reshape(-1, 2).copy()
+        return self.data.qpos[self._pucks].reshape(-1, 2).copy()
 
-    @staticmethod
-    def _place(model, data, hand: np.ndarray, pucks: np.ndarray) -> None:
-        mujoco.mj_resetData(model, data)
+    def _place(self, data, hand: np.ndarray, pucks: np.ndarray) -> None:
+        """`data` at rest in that state, the arm posed from its seed (so a state has one image)."""
+        mujoco.mj_resetData(self.model, data)
         data.qpos[:3] = hand
-        data.qpos[3:] = np.asarray(pucks, dtype=np.float64).reshape(-1)
+        data.qpos[self._pucks] = np.asarray(pucks, dtype=np.float64).reshape(-1)
         data.mocap_pos[0] = hand
-        mujoco.mj_forward(model, data)
+        self.arm.pose(data, hand, from_home=True)
+        mujoco.mj_forward(self.model, data)
 
     def set_positions(self, hand, pucks=()) -> None:
         """Put the hand (xyz, clipped to its box) and the pucks (xy each) there, at rest."""
-        self._place(self.model, self.data, np.clip(hand, self.hand_low, self.hand_high), pucks)
+        self._place(self.data, np.clip(hand, self.hand_low, self.hand_high), pucks)
 
     # Goals ----------------------------------------------------------------------------------------
     def _sample_goal(self) -> tuple[np.ndarray, np.ndarray]:
@@ -232,7 +273,7 @@ class RobotEnv(gym.Env):
     def _render_data(self, data) -> np.ndarray:
         if self._renderer is None:
             try:
-                self._renderer = mujoco.Renderer(self.model, IMAGE_SIZE, IMAGE_SIZE, max_geom=16)
+                self._renderer = mujoco.Renderer(self.model, IMAGE_SIZE, IMAGE_SIZE, max_geom=self.model.ngeom)
             except Exception as error:  # noqa: BLE001 - any GL failure gets the same one-line advice
                 raise mujoco_gl.render_error(error) from error
             flags = self._renderer.scene.flags
@@ -243,7 +284,7 @@ class RobotEnv(gym.Env):
 
     def render_state(self, hand, pucks=()) -> np.ndarray:
         """The image of the scene with the hand and pucks there (the live state is untouched)."""
-        self._place(self.model, self._goal_data, hand, pucks)
+        self._place(self._goal_data, hand, pucks)
         return self._render_data(self._goal_data)
 
     def render(self):
@@ -271,7 +312,7 @@ class RobotEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self.goal_hand, self.goal_pucks = self._sample_goal()
-        self._place(self.model, self.data, self.hand_start, self.puck_starts)
+        self._place(self.data, self.hand_start, self.puck_starts)
         info = self._info()
         info["goal_image"] = self.render_state(self.goal_hand, self.goal_pucks)
         return self.render(), info
@@ -280,7 +321,8 @@ class RobotEnv(gym.Env):
         delta = np.clip(np.asarray(action, dtype=np.float64).reshape(3), -1.0, 1.0) * ACTION_SCALE
         self.data.mocap_pos[0] = np.clip(self.data.mocap_pos[0] + delta, self.hand_low, self.hand_high)
         mujoco.mj_step(self.model, self.data, nstep=FRAME_SKIP)
-        mujoco.mj_forward(self.model, self.data)  # positions (and the image) of the state after the step
+        # From its last angles; this also computes the positions (and the image) of the state after the step.
+        self.arm.pose(self.data, self.data.qpos[:3])
         info = self._info()
         # Episodes never terminate early; the TimeLimit wrapper truncates them at l steps.
         return self.render(), -info["goal_distance"], False, False, info
