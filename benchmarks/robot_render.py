@@ -1,8 +1,10 @@
-"""Throughput of the MuJoCo robot envs: 48x48 offscreen frames, physics substeps, env steps (one env)."""
+"""Throughput of the MuJoCo robot envs (one env): 48x48 offscreen frames, physics substeps, env steps
+(FRAME_SKIP substeps, the arm's pose and one frame each), and the same steps with the arm not drawn."""
 
 from __future__ import annotations
 
 import os
+import platform
 import time
 
 import numpy as np
@@ -23,24 +25,37 @@ def _rate(n: int, fn, repeats: int = 3) -> float:
     return (n // repeats) / best
 
 
+def _cpu() -> str:
+    try:
+        with open("/proc/cpuinfo") as info:
+            return next(line.split(":", 1)[1].strip() for line in info if line.startswith("model name"))
+    except (OSError, StopIteration):
+        return platform.processor() or "unknown CPU"
+
+
+def _step_rate(env, rng) -> float:
+    actions = iter(rng.uniform(-1, 1, (ENV_STEPS, 3)).astype(np.float32))  # one per step
+    return _rate(ENV_STEPS, lambda: env.step(next(actions)))
+
+
 def run() -> list[str]:
     from rig.envs.robot import FRAME_SKIP, RobotEnv  # picks MUJOCO_GL before mujoco is imported
 
     import mujoco
 
-    lines = [f"robot envs: MUJOCO_GL={os.environ.get('MUJOCO_GL', 'unset')}, mujoco {mujoco.__version__}"]
-    for task in ("push", "multipush"):
+    lines = [f"robot envs: MUJOCO_GL={os.environ.get('MUJOCO_GL', 'unset')}, mujoco {mujoco.__version__}, "
+             f"{os.cpu_count()} x {_cpu()}"]
+    for task in ("reach", "push", "multipush"):
         env = RobotEnv(task)
         env.reset(seed=0)
         for _ in range(50):  # warm-up: context, shader compilation
             env.render()
         fps = _rate(FRAMES, env.render)
         scratch = mujoco.MjData(env.model)
-        env._place(env.model, scratch, env.hand_start, env.puck_starts)
+        env._place(scratch, env.hand_start, env.puck_starts)
         physics = _rate(PHYSICS_STEPS, lambda: mujoco.mj_step(env.model, scratch))
         rng = np.random.default_rng(0)
-        actions = iter(rng.uniform(-1, 1, (ENV_STEPS, 3)).astype(np.float32))  # one per step
-        steps = _rate(ENV_STEPS, lambda: env.step(next(actions)))
+        steps = _step_rate(env, rng)
         # The share of env.step spent rendering, timed inside the same steps.
         render, rendering = env._render_data, [0.0]
 
@@ -55,10 +70,17 @@ def run() -> list[str]:
         for action in rng.uniform(-1, 1, (ENV_STEPS // 3, 3)):
             env.step(action)
         share = rendering[0] / (time.perf_counter() - start)
+        env._render_data = render
+        # What drawing the arm costs: its geoms moved to group 3, which the renderer skips.
+        arm = env.model.geom_group == 1
+        env.model.geom_group[arm] = 3
+        bare = _step_rate(env, rng)
+        env.model.geom_group[arm] = 1
         env.close()
         lines.append(
             f"  {task:9s} render {fps:5.0f} frames/s (48x48)  physics {physics:6.0f} steps/s  "
-            f"env {steps:5.0f} steps/s ({FRAME_SKIP} substeps + 1 frame each, {100 * share:.0f}% of it rendering)"
+            f"env {steps:5.0f} steps+frames/s ({FRAME_SKIP} substeps + arm pose + 1 frame each, "
+            f"{100 * share:.0f}% of it rendering; {bare:5.0f} with the arm not drawn)"
         )
     return lines
 

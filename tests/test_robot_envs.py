@@ -224,12 +224,12 @@ def test_arm_holds_the_hand(make, task):
     low, high = np.array(sawyer.JOINT_RANGES).T
     for action in [*rng.uniform(-1, 1, (60, 3)), *np.tile([1.0, 1.0, 1.0], (15, 1))]:
         env.step(action)
-        np.testing.assert_allclose(env.data.xpos[gripper], env.hand_position, atol=1e-8)
-        assert abs(np.dot(env.data.xquat[gripper], sawyer.GRIPPER_DOWN)) == pytest.approx(1.0, abs=1e-8)
+        np.testing.assert_allclose(env.data.xpos[gripper], env.hand_position, atol=sawyer.ArmPoser.TOLERANCE)
+        assert abs(np.dot(env.data.xquat[gripper], sawyer.GRIPPER_DOWN)) == pytest.approx(1.0, abs=1e-9)
         assert np.all(env.data.qpos[arm] > low) and np.all(env.data.qpos[arm] < high)
     tracked = env.data.qpos[arm].copy()
     env.set_positions(env.hand_position, env.puck_positions)
-    np.testing.assert_allclose(env.data.qpos[arm], tracked, atol=1e-6)
+    np.testing.assert_allclose(env.data.qpos[arm], tracked, atol=1e-4)
 
 
 @pytest.mark.parametrize("task", ["reach", "push", "multipush"])

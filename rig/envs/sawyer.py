@@ -98,22 +98,23 @@ ARM_DEFAULT_XML = f"""
 
 class ArmPoser:
     """Sets the arm's joints in an MjData of a scene holding ARM_XML so that the gripper frame is at a
-    point, pointing down: damped Newton steps on the six free joints."""
+    point, pointing down: Newton steps on the six free joints (their 6x6 Jacobian is square and, over
+    the envs' boxes, far from singular)."""
 
-    TOLERANCE = 1e-9  # of the pose error (metres and radians) at which a pose is taken
+    TOLERANCE = 1e-5  # pose error (metres, radians) taken as met: a thousandth of a pixel, often 1 step
     MAX_ITERATIONS = 60
     MAX_STEP = 0.3  # radians per joint per iteration: far targets converge instead of overshooting
-    DAMPING = 1e-8
 
     def __init__(self, model: mujoco.MjModel, home: np.ndarray):
         self.model = model
         self.qpos = np.array([model.jnt_qposadr[model.joint(name).id] for name in JOINTS])
         dofs = np.array([model.jnt_dofadr[model.joint(name).id] for name in JOINTS])
-        self.free = np.delete(np.arange(len(JOINTS)), HELD)
-        self.free_dofs = dofs[self.free]
+        self.free = self.qpos[np.arange(len(JOINTS)) != HELD]
+        self._free_dofs = dofs[np.arange(len(JOINTS)) != HELD]
         self.body = model.body("gripper").id
         self._jacp = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
+        self._jacobian = np.zeros((6, len(self.free)))
         self._error = np.zeros(6)
         self._quat = np.zeros(4)
         self._delta = np.zeros(4)
@@ -128,7 +129,7 @@ class ArmPoser:
         at `point`; leaves `data`'s kinematics computed for the arm's new angles."""
         if from_home:
             data.qpos[self.qpos] = self.home
-        model, error = self.model, self._error
+        model, error, jacobian = self.model, self._error, self._jacobian
         for _ in range(self.MAX_ITERATIONS):
             mujoco.mj_kinematics(model, data)
             error[:3] = point - data.xpos[self.body]
@@ -139,8 +140,9 @@ class ArmPoser:
                 return
             mujoco.mj_comPos(model, data)
             mujoco.mj_jacBody(model, data, self._jacp, self._jacr, self.body)
-            jacobian = np.vstack([self._jacp[:, self.free_dofs], self._jacr[:, self.free_dofs]])
-            step = np.linalg.solve(jacobian.T @ jacobian + self.DAMPING * np.eye(6), jacobian.T @ error)
+            jacobian[:3] = self._jacp[:, self._free_dofs]
+            jacobian[3:] = self._jacr[:, self._free_dofs]
+            step = np.linalg.solve(jacobian, error)
             step *= min(1.0, self.MAX_STEP / np.abs(step).max())
-            data.qpos[self.qpos[self.free]] += step
+            data.qpos[self.free] += step
         raise RuntimeError(f"the arm cannot put its gripper at {np.round(point, 3).tolist()}")
