@@ -71,10 +71,11 @@ SETTINGS = (Setting(5.0, 4), Setting(1.0, 4), Setting(1.0, 2))
 """the paper's (beta, z) combinations"""
 
 ROBOT_VARIABLES: dict[str, tuple[float, ...]] = {
-    # Degrees, top-down to grazing: the default camera (distance 0.3) sees more of the hand's motion
-    # as it tilts up from top-down (pixel std over goal images 3.0, 4.9, 7.3, 7.4 at seed 0).
+    # Degrees, top-down to grazing, orbiting the default camera's lookat (the workspace's middle): from
+    # above it sees the whole arm move, tilted down to the horizon less of it (pixel std over 300 goal
+    # images 55.7, 41.8, 26.6, 12.2 at seed 0).
     "camera_elevation": (-90.0, -70.0, -45.0, -20.0),
-    # Beyond 1.0 the hand's goals leave the default camera's view, which lowers the diversity again.
+    # Pixel std 14.3, 19.4, 26.6; beyond 1.0 the hand's goals leave the default camera's view (26.9 at 1.5).
     "workspace_scale": (0.25, 0.5, 1.0),
 }
 """RobotEnv("reach", ...) parameters of the robot half and their values"""

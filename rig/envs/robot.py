@@ -129,8 +129,8 @@ def scene_xml(n_pucks: int) -> str:
     # The finger capsule reaches from the fingers' middle down to the pucks' centre height (at HAND_Z).
     finger_low = PUCK_HALF_HEIGHT + 0.002 - HAND_Z
     # No gravity: nothing has a vertical degree of freedom but the hand, which the weld holds; the arm's
-    # joints have no forces on them and keep the angles ArmPoser sets. The table reaches past the view's
-    # top edge (the robot stands on it).
+    # joints have no forces on them and keep the angles ArmPoser sets. The table reaches past the top
+    # edge of every view down to 20 degrees below the horizon (the robot stands on it).
     return f"""
 <mujoco model="rig_sawyer">
   <option timestep="{TIMESTEP}" gravity="0 0 0"/>
@@ -144,7 +144,7 @@ def scene_xml(n_pucks: int) -> str:
     <geom contype="0" conaffinity="0" friction="0.5 0.005 0.0001"/>{sawyer.ARM_DEFAULT_XML}
   </default>
   <worldbody>
-    <geom name="table" type="box" pos="0 0.4 -0.02" size="1.2 1.2 0.02" rgba="0.82 0.78 0.7 1"/>
+    <geom name="table" type="box" pos="0 0.4 -0.02" size="5 5 0.02" rgba="0.82 0.78 0.7 1"/>
     <body name="mocap" mocap="true"/>
     <body name="hand">
       <joint name="hand_x" type="slide" axis="1 0 0" damping="5"/>
