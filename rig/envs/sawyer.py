@@ -40,56 +40,43 @@ FINGER_HALF = (0.045, 0.005, 0.008)  # half-sizes: down, across, along the finge
 FINGER_OFFSET = 0.008  # each finger's centre from the gripper's axis
 
 ASSET_XML = "".join(f'<mesh name="{name}" file="{ASSETS / name}.stl"/>' for name in MESHES)
-# Metaworld's chain, down to `right_hand`; the gripper frame below it (Metaworld's `hand` body) has its
-# origin between the fingers, half their length above the tips. Bodies without a joint need no inertial.
-ARM_XML = f"""
-<body name="right_arm_base_link" childclass="sawyer">
-  <geom mesh="base"/>
-  <body name="right_l0" pos="0 0 0.08">
-    <inertial pos="0.024366 0.010969 0.14363" quat="0.894823 0.00899958 -0.170275 0.412573" mass="5.3213" diaginertia="0.0651588 0.0510944 0.0186218"/>
-    <joint name="right_j0" axis="0 0 1"/>
-    <geom mesh="l0"/>
-    <body name="head" pos="0 0 0.2965"><geom mesh="head"/></body>
-    <body name="right_l1" pos="0.081 0.05 0.237" quat="0.5 -0.5 0.5 0.5">
-      <inertial pos="-0.0030849 -0.026811 0.092521" quat="0.424888 0.891987 0.132364 -0.0794296" mass="4.505" diaginertia="0.0224339 0.0221624 0.0097097"/>
-      <joint name="right_j1" axis="0 0 1"/>
-      <geom mesh="l1"/>
-      <body name="right_l2" pos="0 -0.14 0.1425" quat="0.707107 0.707107 0 0">
-        <inertial pos="-0.00016044 -0.014967 0.13582" quat="0.707831 -0.0524761 0.0516007 0.702537" mass="1.745" diaginertia="0.0257928 0.025506 0.00292515"/>
-        <joint name="right_j2" axis="0 0 1"/>
-        <geom mesh="l2"/>
-        <body name="right_l3" pos="0 -0.042 0.26" quat="0.707107 -0.707107 0 0">
-          <inertial pos="-0.0048135 -0.0281 -0.084154" quat="0.902999 0.385391 -0.0880901 0.168247" mass="2.5097" diaginertia="0.0102404 0.0096997 0.00369622"/>
-          <joint name="right_j3" axis="0 0 1"/>
-          <geom mesh="l3"/>
-          <body name="right_l4" pos="0 -0.125 -0.1265" quat="0.707107 0.707107 0 0">
-            <inertial pos="-0.0018844 0.0069001 0.1341" quat="0.803612 0.031257 -0.0298334 0.593582" mass="1.1136" diaginertia="0.0136549 0.0135493 0.00127353"/>
-            <joint name="right_j4" axis="0 0 1"/>
-            <geom mesh="l4"/>
-            <body name="right_l5" pos="0 0.031 0.275" quat="0.707107 -0.707107 0 0">
-              <inertial pos="0.0061133 -0.023697 0.076416" quat="0.404076 0.9135 0.0473125 0.00158335" mass="1.5625" diaginertia="0.00474131 0.00422857 0.00190672"/>
-              <joint name="right_j5" axis="0 0 1"/>
-              <geom mesh="l5"/>
-              <body name="right_l6" pos="0 -0.11 0.1053" quat="0.0616248 0.06163 -0.704416 0.704416">
-                <inertial pos="-8.0726e-06 0.0085838 -0.0049566" quat="0.479044 0.515636 -0.513069 0.491322" mass="0.3292" diaginertia="0.000360258 0.000311068 0.000214974"/>
-                <joint name="right_j6" axis="0 0 1"/>
-                <geom mesh="l6"/>
-                <body name="right_hand" pos="0 0 0.0245" quat="0.707107 0 0 0.707107">
-                  <geom mesh="eGripperBase" pos="0 0 0.03"/>
-                  <geom type="cylinder" size="0.035 0.014" pos="0 0 0.015" rgba="0.1 0.1 0.1 1"/>
-                  <body name="gripper" pos="0 0 0.12" quat="-1 0 1 0">
-                    <geom type="box" pos="0 {-FINGER_OFFSET} 0" size="{' '.join(map(str, FINGER_HALF))}" rgba="0.25 0.25 0.25 1"/>
-                    <geom type="box" pos="0 {FINGER_OFFSET} 0" size="{' '.join(map(str, FINGER_HALF))}" rgba="0.25 0.25 0.25 1"/>
-                  </body>
-                </body>
-              </body>
-            </body>
-          </body>
-        </body>
-      </body>
-    </body>
+# Metaworld's chain: link right_l<i> (mesh l<i>) turns about its z axis on joint right_j<i>. Its frame in
+# its parent's (pos, quat) and its inertia (pos, quat, mass, diagonal); the head rides on right_l0.
+LINKS = (
+    ("0 0 0.08", "1 0 0 0", "0.024366 0.010969 0.14363", "0.894823 0.00899958 -0.170275 0.412573", 5.3213,
+     "0.0651588 0.0510944 0.0186218"),
+    ("0.081 0.05 0.237", "0.5 -0.5 0.5 0.5", "-0.0030849 -0.026811 0.092521",
+     "0.424888 0.891987 0.132364 -0.0794296", 4.505, "0.0224339 0.0221624 0.0097097"),
+    ("0 -0.14 0.1425", "0.707107 0.707107 0 0", "-0.00016044 -0.014967 0.13582",
+     "0.707831 -0.0524761 0.0516007 0.702537", 1.745, "0.0257928 0.025506 0.00292515"),
+    ("0 -0.042 0.26", "0.707107 -0.707107 0 0", "-0.0048135 -0.0281 -0.084154",
+     "0.902999 0.385391 -0.0880901 0.168247", 2.5097, "0.0102404 0.0096997 0.00369622"),
+    ("0 -0.125 -0.1265", "0.707107 0.707107 0 0", "-0.0018844 0.0069001 0.1341",
+     "0.803612 0.031257 -0.0298334 0.593582", 1.1136, "0.0136549 0.0135493 0.00127353"),
+    ("0 0.031 0.275", "0.707107 -0.707107 0 0", "0.0061133 -0.023697 0.076416",
+     "0.404076 0.9135 0.0473125 0.00158335", 1.5625, "0.00474131 0.00422857 0.00190672"),
+    ("0 -0.11 0.1053", "0.0616248 0.06163 -0.704416 0.704416", "-8.0726e-06 0.0085838 -0.0049566",
+     "0.479044 0.515636 -0.513069 0.491322", 0.3292, "0.000360258 0.000311068 0.000214974"),
+)
+HEAD_XML = '<body name="head" pos="0 0 0.2965"><geom mesh="head"/></body>'
+_FINGER = f'size="{" ".join(map(str, FINGER_HALF))}" rgba="0.25 0.25 0.25 1"'
+# Below right_l6: the gripper's base, its black ring and the gripper frame (Metaworld's `hand` body),
+# whose origin lies between the fingers, half their length above the tips.
+HAND_XML = f"""<body name="right_hand" pos="0 0 0.0245" quat="0.707107 0 0 0.707107">
+  <geom mesh="eGripperBase" pos="0 0 0.03"/>
+  <geom type="cylinder" size="0.035 0.014" pos="0 0 0.015" rgba="0.1 0.1 0.1 1"/>
+  <body name="gripper" pos="0 0 0.12" quat="-1 0 1 0">
+    <geom type="box" pos="0 {-FINGER_OFFSET} 0" {_FINGER}/>
+    <geom type="box" pos="0 {FINGER_OFFSET} 0" {_FINGER}/>
   </body>
 </body>"""
+# Bodies without a joint need no inertial.
+ARM_XML = '<body name="right_arm_base_link" childclass="sawyer"><geom mesh="base"/>' + "".join(
+    f'<body name="right_l{i}" pos="{pos}" quat="{quat}">'
+    f'<inertial pos="{ipos}" quat="{iquat}" mass="{mass}" diaginertia="{inertia}"/>'
+    f'<joint name="right_j{i}" axis="0 0 1"/><geom mesh="l{i}"/>' + (HEAD_XML if i == 0 else "")
+    for i, (pos, quat, ipos, iquat, mass, inertia) in enumerate(LINKS)
+) + HAND_XML + "</body>" * (len(LINKS) + 1)
 ARM_DEFAULT_XML = f"""
 <default class="sawyer">
   <geom type="mesh" group="1" contype="0" conaffinity="0" rgba="{ARM_RGBA}"/>
