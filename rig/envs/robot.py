@@ -31,6 +31,7 @@ meshes, no shadows, reflections, skybox or multisampling, and a 48x48 offscreen 
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -52,7 +53,8 @@ TIMESTEP = 0.002
 HAND_Z = 0.06  # push and multipush hand height: the fingers span the pucks' height
 HAND_MASS = 1.0
 PUCK_RADIUS = 0.04
-# The closed fingers' half-width, rounded up: the capsule covers them, from the puck's centre height up.
+# About the closed fingers' half-width (their corners are 0.0153 m off the axis): the invisible capsule that
+# pushes stands for them, from the pucks' centre height up.
 FINGER_RADIUS = 0.015
 PUCK_HALF_HEIGHT = 0.02
 PUCK_MASS = 0.1
@@ -210,8 +212,8 @@ class RobotEnv(gym.Env):
         clearance = np.linalg.norm(self.puck_starts - self.hand_start[:2], axis=1) - PUSH_REACH
         if np.any(clearance <= 0):
             raise ValueError(f"workspace_scale {workspace_scale} starts the hand inside a puck in {task}")
-        corners = [np.array(np.meshgrid(*zip(lo, hi))).reshape(2, -1).T for lo, hi in self.puck_goal_ranges]
-        if corners and push_gap(np.vstack(corners), self.hand_low, self.hand_high).max() >= PUSH_REACH:
+        corners = [corner for lo, hi in self.puck_goal_ranges for corner in itertools.product(*zip(lo, hi))]
+        if corners and push_gap(corners, self.hand_low, self.hand_high).max() >= PUSH_REACH:
             raise ValueError(f"workspace_scale {workspace_scale} puts puck goals beyond the hand's reach in {task}")
 
         self.model = mujoco.MjModel.from_xml_string(scene_xml(self.n_pucks))

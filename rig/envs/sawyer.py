@@ -36,7 +36,7 @@ REST = np.array([1.78026069, -0.684415781, -0.154549231, 2.30672090, 1.93111471,
 HELD = 2  # index of the joint kept at REST (j2)
 GRIPPER_DOWN = np.array([1.0, 0.0, 1.0, 0.0]) / np.sqrt(2.0)  # the reference's mocap quaternion
 ARM_RGBA = "0.6 0.1 0.1 1"
-FINGER_HALF = (0.045, 0.005, 0.008)  # half-sizes: down, across, along the finger
+FINGER_HALF = (0.045, 0.005, 0.008)  # half-sizes: length (down), thickness (closing), width
 FINGER_OFFSET = 0.008  # each finger's centre from the gripper's axis
 
 ASSET_XML = "".join(f'<mesh name="{name}" file="{ASSETS / name}.stl"/>' for name in MESHES)
