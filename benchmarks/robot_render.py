@@ -14,14 +14,15 @@ PHYSICS_STEPS = 30000
 ENV_STEPS = 1500
 
 
-def _rate(n: int, fn, repeats: int = 3) -> float:
-    """Calls per second, the best of `repeats` runs of n // repeats (the machine may be shared)."""
+def _rate(n: int, fn, repeats: int = 3, clock=time.perf_counter) -> float:
+    """Calls per second, the best of `repeats` runs of n // repeats (the machine may be shared); with
+    clock=time.process_time, per second of this process's CPU time (Mesa renders in this thread)."""
     best = float("inf")
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = clock()
         for _ in range(n // repeats):
             fn()
-        best = min(best, time.perf_counter() - start)
+        best = min(best, clock() - start)
     return (n // repeats) / best
 
 
@@ -33,9 +34,9 @@ def _cpu() -> str:
         return platform.processor() or "unknown CPU"
 
 
-def _step_rate(env, rng) -> float:
+def _step_rate(env, rng, clock=time.perf_counter) -> float:
     actions = iter(rng.uniform(-1, 1, (ENV_STEPS, 3)).astype(np.float32))  # one per step
-    return _rate(ENV_STEPS, lambda: env.step(next(actions)))
+    return _rate(ENV_STEPS, lambda: env.step(next(actions)), clock=clock)
 
 
 def run() -> list[str]:
@@ -56,6 +57,7 @@ def run() -> list[str]:
         physics = _rate(PHYSICS_STEPS, lambda: mujoco.mj_step(env.model, scratch))
         rng = np.random.default_rng(0)
         steps = _step_rate(env, rng)
+        cpu_steps = _step_rate(env, rng, clock=time.process_time)
         # The share of env.step spent rendering, timed inside the same steps.
         render, rendering = env._render_data, [0.0]
 
@@ -79,8 +81,8 @@ def run() -> list[str]:
         env.close()
         lines.append(
             f"  {task:9s} render {fps:5.0f} frames/s (48x48)  physics {physics:6.0f} steps/s  "
-            f"env {steps:5.0f} steps+frames/s ({FRAME_SKIP} substeps + arm pose + 1 frame each, "
-            f"{100 * share:.0f}% of it rendering; {bare:5.0f} with the arm not drawn)"
+            f"env {steps:5.0f} steps+frames/s ({cpu_steps:5.0f} per CPU-second; {FRAME_SKIP} substeps + arm pose "
+            f"+ 1 frame each, {100 * share:.0f}% of it rendering; {bare:5.0f} with the arm not drawn)"
         )
     return lines
 
