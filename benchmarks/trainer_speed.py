@@ -5,6 +5,8 @@
 - Navigation frames per second, one env stepping and batched rendering.
 - VAE training steps per second.
 - The share of one quick-profile epoch's time spent in each phase.
+- With a GPU: SAC at the paper's sizes against SB3 on the same GPU, VAE steps/s and one paper-profile
+  epoch's phases there (benchmarks.gpu_check measures more, for the issue's closing note).
 """
 
 from __future__ import annotations
@@ -33,7 +35,8 @@ class _LatentStateEnv:
         return Env()
 
 
-def _sac_rates(hidden: tuple[int, ...], batch_size: int, updates: int, bf16: bool = False) -> tuple[float, float]:
+def _sac_rates(hidden: tuple[int, ...], batch_size: int, updates: int, bf16: bool = False,
+               device: str = "cpu") -> tuple[float, float]:
     from stable_baselines3 import SAC as SB3SAC
     from stable_baselines3.common.logger import configure
 
@@ -43,19 +46,20 @@ def _sac_rates(hidden: tuple[int, ...], batch_size: int, updates: int, bf16: boo
     latent, action_dim, transitions = 4, 2, 20_000
     rng = np.random.default_rng(0)
 
-    buffer = LatentReplayBuffer(transitions, (1, 1, 1), action_dim, latent, rng)
+    buffer = LatentReplayBuffer(transitions, (1, 1, 1), action_dim, latent, rng, device)
     for _ in range(transitions // 50):
         buffer.add_trajectory(np.zeros((51, 1, 1, 1), np.uint8), rng.standard_normal((51, latent), np.float32),
                               rng.uniform(-1, 1, (50, action_dim)).astype(np.float32),
                               rng.standard_normal(latent, np.float32))
-    ours = SAC(latent, action_dim, hidden, policy_lr=1e-3, q_lr=1e-3, alpha_lr=1e-3, gamma=0.99, tau=1e-3, bf16=bf16)
+    ours = SAC(latent, action_dim, hidden, policy_lr=1e-3, q_lr=1e-3, alpha_lr=1e-3, gamma=0.99, tau=1e-3, bf16=bf16,
+               device=device)
 
     def our_update():
         ours.update(buffer.sample(batch_size, 0.2, 0.5))
 
     theirs = SB3SAC("MlpPolicy", _LatentStateEnv(2 * latent, action_dim), batch_size=batch_size,
                     buffer_size=transitions, learning_starts=0, policy_kwargs=dict(net_arch=list(hidden)),
-                    device="cpu", seed=0)
+                    device=device, seed=0)
     theirs.set_logger(configure(None, []))
     for _ in range(transitions):
         obs = rng.standard_normal((1, 2 * latent)).astype(np.float32)
@@ -63,16 +67,19 @@ def _sac_rates(hidden: tuple[int, ...], batch_size: int, updates: int, bf16: boo
                                  np.array([False]), [{}])
 
     our_update(), theirs.train(gradient_steps=5, batch_size=batch_size)  # warm-up
-    ours_rate = _timed(lambda: [our_update() for _ in range(updates)], updates)
-    theirs_rate = _timed(lambda: theirs.train(gradient_steps=updates, batch_size=batch_size), updates)
+    ours_rate = _timed(lambda: [our_update() for _ in range(updates)], updates, device)
+    theirs_rate = _timed(lambda: theirs.train(gradient_steps=updates, batch_size=batch_size), updates, device)
     return ours_rate, theirs_rate
 
 
-def _timed(fn, count: int, repeats: int = 3) -> float:
+def _timed(fn, count: int, device: str = "cpu", repeats: int = 3) -> float:
+    """Calls per second, the best of `repeats`; on CUDA until the queued work has run."""
     best = float("inf")
     for _ in range(repeats):
         start = time.perf_counter()
         fn()
+        if device.startswith("cuda"):
+            torch.cuda.synchronize(device)
         best = min(best, time.perf_counter() - start)
     return count / best
 
@@ -96,16 +103,20 @@ def _navigation_lines() -> list[str]:
     return [f"navigation: {single:7.0f} env steps/s (one env, multiwall), {batched:7.0f} frames/s batched (1024 a call)"]
 
 
-def _vae_line() -> str:
+def _vae_line(device: str = "cpu", steps: int = 30) -> str:
+    """Training steps/s on a batch already where the buffer keeps it (train_step waits for its loss)."""
     from rig.vae import ConvVAE, VAETrainer
 
-    trainer = VAETrainer(ConvVAE(4), beta=5.0, lr=1e-3)
-    frames = np.random.default_rng(0).integers(0, 256, (128, 48, 48, 3), dtype=np.uint8)
-    rate = _rate(30, lambda: trainer.train_step(frames))
-    return f"VAE: {rate:5.1f} training steps/s at batch 128 ({rate * 128:6.0f} images/s)"
+    trainer = VAETrainer(ConvVAE(4).to(device), beta=5.0, lr=1e-3)
+    frames = torch.from_numpy(np.random.default_rng(0).integers(0, 256, (128, 48, 48, 3), dtype=np.uint8)).to(device)
+    trainer.train_step(frames)  # warm-up
+    rate = _rate(steps, lambda: trainer.train_step(frames))
+    return f"VAE on {device}: {rate:6.1f} training steps/s at batch 128 ({rate * 128:7.0f} images/s)"
 
 
-def _epoch_share_lines() -> list[str]:
+def _epoch_share_lines(profile: str = "quick", device: str = "cpu", threads: int = 1,
+                       envs: tuple[str, ...] = ("nowall", "push"), epochs: int = 3) -> list[str]:
+    """Each phase's share of `epochs` epochs of `profile` (fixed mode: the reference counts at paper) per env."""
     from rig.config import make_config
     from rig.envs.robot import RobotEnv
     from rig.trainer import train
@@ -124,17 +135,18 @@ def _epoch_share_lines() -> list[str]:
     lines = []
     phases = ("explore_s", "update_s", "eval_s", "vae_s")
     try:
-        for env in ("nowall", "push"):
+        for env in envs:
             # Render time at each epoch's end: the difference between the first and the last spans
             # epochs 1 and 2 only, not the warm-up and pretraining renders before epoch 0.
             marks: list[float] = []
-            epochs = train(make_config("quick", env=env, epochs=3, threads=1),
-                           lambda stats: marks.append(render_s[0])).epochs
-            wall = sum(e.wall_s for e in epochs)
-            shares = ", ".join(f"{p[:-2]} {100 * sum(getattr(e, p) for e in epochs) / wall:4.1f}%" for p in phases)
-            line = f"quick epoch on {env:6s}: {wall / len(epochs):5.2f} s each; {shares}"
+            mode = "fixed" if profile == "paper" else "autotune"
+            config = make_config(profile, env=env, mode=mode, epochs=epochs, threads=threads, device=device)
+            ran = train(config, lambda stats: marks.append(render_s[0])).epochs
+            wall = sum(e.wall_s for e in ran)
+            shares = ", ".join(f"{p[:-2]} {100 * sum(getattr(e, p) for e in ran) / wall:4.1f}%" for p in phases)
+            line = f"{profile} epoch on {env:6s} ({device}): {wall / len(ran):6.2f} s each; {shares}"
             if env == "push":
-                line += f"; rendering {100 * (marks[-1] - marks[0]) / sum(e.wall_s for e in epochs[1:]):4.1f}%"
+                line += f"; rendering {100 * (marks[-1] - marks[0]) / sum(e.wall_s for e in ran[1:]):4.1f}%"
             lines.append(line)
     finally:
         RobotEnv._render_data = original
@@ -153,4 +165,18 @@ def run(threads: int = 1) -> list[str]:
     lines += _navigation_lines()
     lines.append(_vae_line())
     lines += _epoch_share_lines()
-    return lines
+    return lines + _gpu_lines()
+
+
+def _gpu_lines() -> list[str]:
+    """The paper's sizes on the first GPU, when torch sees one."""
+    if not torch.cuda.is_available():
+        return [f"no GPU: torch {torch.__version__} sees no CUDA device; GPU figures skipped"]
+    device = "cuda:0"
+    lines = [f"GPU: {torch.cuda.get_device_name(device)}, torch {torch.__version__}"]
+    for bf16 in (False, True):
+        ours, theirs = _sac_rates((400, 300), 1024, 300, bf16, device)
+        lines.append(f"SAC paper sizes (400, 300) batch 1024 on {device}, rig {'bfloat16' if bf16 else 'float32 '}: "
+                     f"rig {ours:7.1f} updates/s, SB3 (float32) {theirs:7.1f} updates/s, ratio {ours / theirs:4.2f}x")
+    lines.append(_vae_line(device, steps=300))
+    return lines + _epoch_share_lines("paper", device, threads=4, envs=("nowall",), epochs=2)

@@ -19,6 +19,7 @@ from datetime import datetime
 import optuna
 from tqdm import tqdm
 
+from harness import devices as worker_devices
 from harness.plan import StudyPlan, Tally
 from harness.storage import StorageTarget, load_study
 from rig.config import describe, make_config
@@ -37,9 +38,11 @@ def default_threads(workers: int) -> int:
     return max(1, len(os.sched_getaffinity(0)) // workers)
 
 
-def run_workers(target: StorageTarget, names: list[str], workers: int, threads: int) -> int:
-    """Runs `workers` worker processes on the studies until all are done; the exit code: 0 when every
-    study reached its budget, 1 when not, 130 after Ctrl-C."""
+def run_workers(target: StorageTarget, names: list[str], workers: int, threads: int,
+                devices: list[worker_devices.WorkerDevice] | None = None) -> int:
+    """Runs `workers` worker processes on the studies until all are done, worker i on devices[i] (default:
+    the CPU); the exit code: 0 when every study reached its budget, 1 when not, 130 after Ctrl-C."""
+    devices = devices or worker_devices.assign("cpu", workers, [])
     storage = target.open()
     studies = {name: load_study(storage, name) for name in names}
     plans = {name: StudyPlan.from_study(study) for name, study in studies.items()}
@@ -51,10 +54,11 @@ def run_workers(target: StorageTarget, names: list[str], workers: int, threads: 
     env = {**os.environ, **{var: str(threads) for var in THREAD_VARS}}
     for profile in sorted({plan.profile for plan in plans.values()}):
         print(describe(make_config(profile)), file=sys.stderr)
-    print(f"{workers} workers x {threads} thread(s) on {target.shown}", file=sys.stderr)
+    print(f"{workers} workers x {threads} thread(s) {worker_devices.describe(devices)} on {target.shown}",
+          file=sys.stderr)
     started = datetime.now()
-    procs = [subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                              start_new_session=True) for _ in range(workers)]
+    procs = [subprocess.Popen(command + ["--device", d.device], env={**env, **d.environ}, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True, start_new_session=True) for d in devices]
     relays = [threading.Thread(target=_relay, args=(i, proc), daemon=True) for i, proc in enumerate(procs)]
     for relay in relays:
         relay.start()

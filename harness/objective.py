@@ -31,7 +31,7 @@ from rig.trainer import EpochStats, train
 TRAJECTORIES = "trajectories.npz"
 
 
-def _configure(trial: optuna.Trial, plan: StudyPlan, threads: int) -> TrainConfig:
+def _configure(trial: optuna.Trial, plan: StudyPlan, threads: int, device: str) -> TrainConfig:
     """The trial's config, with method, mode and seed recorded. Planned runs (confirm, retries) carry
     method, mode, seed and their parameters; a new TPE trial samples its parameters and trains with
     seed plan.seed + its number."""
@@ -48,11 +48,12 @@ def _configure(trial: optuna.Trial, plan: StudyPlan, threads: int) -> TrainConfi
     else:
         overrides = {"xi": trial.suggest_float("xi", *plan.xi, log=True)}
     return make_config(plan.profile, env=plan.env, mode=mode, seed=seed, epochs=plan.epochs, threads=threads,
-                       **overrides)
+                       device=device, **overrides)
 
 
-def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifactStore, threads: int) -> float:
-    config = _configure(trial, plan, threads)
+def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifactStore, threads: int,
+              device: str = "cpu") -> float:
+    config = _configure(trial, plan, threads, device)
     trial.set_user_attr("config", dataclasses.asdict(config))
     trial.set_user_attr("elbo_convention", config.elbo_convention)  # the units of every L the trial records
     trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")

@@ -107,7 +107,7 @@ class _Heartbeat:
         self._thread.join()
 
 
-def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int) -> None:
+def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int, device: str) -> None:
     """Runs the claimed trial and tells its state; after an interrupt, requeues it and re-raises."""
     trial_id = _trial_id(j, trial)
     start = time.perf_counter()
@@ -115,7 +115,7 @@ def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int) -
     with _Heartbeat(j.storage, trial_id, j.plan.heartbeat_s):
         try:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)  # a pending interrupt lands in this try
-            value = run_trial(trial, j.plan, target.artifact_store(), threads)
+            value = run_trial(trial, j.plan, target.artifact_store(), threads, device)
             line = f"{trial.params}: {value:.4f} in {time.perf_counter() - start:.1f} s"
         except optuna.TrialPruned as pruned:
             state, line = TrialState.PRUNED, str(pruned)
@@ -136,7 +136,7 @@ def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int) -
         raise KeyboardInterrupt
 
 
-def work(target: StorageTarget, names: list[str], threads: int) -> None:
+def work(target: StorageTarget, names: list[str], threads: int, device: str = "cpu") -> None:
     lock = target.lock()
     joined = [join(target, lock, name) for name in names]
     while True:
@@ -146,7 +146,7 @@ def work(target: StorageTarget, names: list[str], threads: int) -> None:
         with lock.held():
             claim = _claim(joined)
         if isinstance(claim, tuple):
-            _run(*claim, target, threads)
+            _run(*claim, target, threads, device)
             continue
         signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)
         if claim == _DONE:
@@ -163,12 +163,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--storage", required=True, help="SQLAlchemy URL")
     parser.add_argument("--artifacts", required=True, help="artifact folder")
     parser.add_argument("--threads", type=int, required=True, help="torch threads")
+    parser.add_argument("--device", default="cpu", help="torch device: cpu or cuda:N")
     parser.add_argument("--study", action="append", required=True, help="study name (repeatable)")
     args = parser.parse_args(argv)
     signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         target = resolve(None, None, args.storage, args.artifacts, must_exist=True)
-        work(target, args.study, args.threads)
+        work(target, args.study, args.threads, args.device)
     except KeyboardInterrupt:
         sys.exit(130)
     except ValueError as error:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 from dataclasses import dataclass
 from typing import Literal, get_args
 
@@ -32,6 +33,8 @@ class TrainConfig:
     """l: episode length; episodes never terminate early"""
     threads: int = 0
     """torch intra-op threads; 0 leaves torch's default"""
+    device: str = "cpu"
+    """torch device: cpu or cuda:N (rig.device.resolve turns the command line's auto into one of them)"""
     curriculum_scale: float = 1.0
     """multiplies a curriculum's switch epochs (navigation: 50, 100; robot: 100, 200): the profile's epoch scale"""
 
@@ -133,6 +136,8 @@ class TrainConfig:
         fractions = (self.relabel_rollout, self.relabel_prior)
         _check(all(0 <= f <= 1 for f in fractions) and sum(fractions) <= 1,
                "relabel_rollout and relabel_prior must be in [0, 1] and sum to at most 1")
+        _check(re.fullmatch(r"cpu|cuda:\d+", self.device) is not None,
+               f"device must be cpu or cuda:N, got {self.device!r}")
         _check(self.curriculum_scale > 0, f"curriculum_scale must be > 0, got {self.curriculum_scale}")
         _check(0 < self.gamma <= 1 and 0 < self.tau <= 1, "gamma and tau must be in (0, 1]")
         _check(len(self.hidden_sizes) >= 1 and min(self.hidden_sizes) >= 1, "hidden_sizes must be positive")

@@ -93,14 +93,17 @@ class SACLosses:
 
 class SAC:
     def __init__(self, latent_dim: int, action_dim: int, hidden_sizes: tuple[int, ...], *, policy_lr: float,
-                 q_lr: float, alpha_lr: float, gamma: float, tau: float, bf16: bool = False):
+                 q_lr: float, alpha_lr: float, gamma: float, tau: float, bf16: bool = False,
+                 device: torch.device | str = "cpu"):
         state_dim = 2 * latent_dim  # [z_s, z_g]
-        self.policy = TanhGaussianPolicy(state_dim, action_dim, hidden_sizes)
-        self.q = TwinQ(state_dim + action_dim, hidden_sizes)
-        self.q_target = TwinQ(state_dim + action_dim, hidden_sizes)
+        self.device = torch.device(device)
+        # Built on the CPU and then moved, so that a seed gives the same initial weights on every device.
+        self.policy = TanhGaussianPolicy(state_dim, action_dim, hidden_sizes).to(self.device)
+        self.q = TwinQ(state_dim + action_dim, hidden_sizes).to(self.device)
+        self.q_target = TwinQ(state_dim + action_dim, hidden_sizes).to(self.device)
         self.q_target.load_state_dict(self.q.state_dict())
         self.q_target.requires_grad_(False)
-        self.log_alpha = torch.zeros(1, requires_grad=True)
+        self.log_alpha = torch.zeros(1, device=self.device, requires_grad=True)
         self.target_entropy = -float(action_dim)
         self.gamma, self.tau, self.bf16 = gamma, tau, bool(bf16)
         self.policy_optimizer = torch.optim.Adam(self.policy.parameters(), lr=policy_lr, fused=True)
@@ -111,8 +114,8 @@ class SAC:
 
     def _precision(self):
         """bfloat16 matrix products in the hidden layers (output layers, losses, weights, gradients and
-        Adam stay float32): several times faster on CPUs with AMX or AVX-512 BF16."""
-        return torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16)
+        Adam stay float32): several times faster on CPUs with AMX or AVX-512 BF16, and on GPUs."""
+        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.bf16)
 
     @torch.no_grad()
     def act(self, z_s: torch.Tensor, z_g: torch.Tensor, deterministic: bool = False) -> torch.Tensor:

@@ -21,6 +21,7 @@ import torch
 from rig.autotune import Counts, epoch_counts
 from rig.buffer import LatentReplayBuffer
 from rig.config import TrainConfig
+from rig.device import frames_device
 from rig.envs import env_schedule, make_env
 from rig.sac import SAC
 from rig.vae import IMAGE_SHAPE, ConvVAE, ElboTerms, VAETrainer
@@ -118,7 +119,8 @@ def _start(config: TrainConfig, env_name: str) -> _Start:
     torch.manual_seed(config.seed)
     buffer_rng, goal_rng, vae_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(config.seed).spawn(3))
     env, eval_env = _make_envs(env_name, config, stage=0)
-    vae_trainer = VAETrainer(ConvVAE(config.latent_dim), config.beta, config.vae_lr, config.elbo_convention)
+    vae = ConvVAE(config.latent_dim).to(config.device)  # built on the CPU: the same weights on every device
+    vae_trainer = VAETrainer(vae, config.beta, config.vae_lr, config.elbo_convention)
     terms = _pretrain_vae(vae_trainer, _goal_images(env, config.vae_pretrain_images), config, vae_rng)
     return _Start(buffer_rng, goal_rng, env, eval_env, vae_trainer, terms)
 
@@ -140,10 +142,11 @@ def train(config: TrainConfig, callback: Callback | None = None) -> TrainResult:
     vae = vae_trainer.vae
     action_dim = int(np.prod(env.action_space.shape))
     sac = SAC(config.latent_dim, action_dim, config.hidden_sizes, policy_lr=config.policy_lr, q_lr=config.q_lr,
-              alpha_lr=config.alpha_lr, gamma=config.gamma, tau=config.tau, bf16=config.sac_bf16)
+              alpha_lr=config.alpha_lr, gamma=config.gamma, tau=config.tau, bf16=config.sac_bf16,
+              device=config.device)
     counts = epoch_counts(config, None)
     buffer = LatentReplayBuffer(counts.n_b, IMAGE_SHAPE[1:] + IMAGE_SHAPE[:1], action_dim, config.latent_dim,
-                                setup.buffer_rng)
+                                setup.buffer_rng, config.device, frames_device(config))
     _explore(env, vae, sac, buffer, config.warmup_steps, goal_rng)
 
     history: list[EpochStats] = []
@@ -229,21 +232,27 @@ def _explore(env: gym.Env, vae: ConvVAE, sac: SAC, buffer: LatentReplayBuffer, s
     while steps > 0:
         obs, _ = env.reset()
         goal = rng.standard_normal(vae.latent_dim).astype(np.float32)
-        frames, latents, actions = [obs], [vae.encode_mean(obs[None])[0]], []
-        z_g = torch.from_numpy(goal)[None]
+        # Latents stay on the VAE's device; only the action comes back to the host, once a step.
+        frames, latents, actions = [obs], [_encode(vae, obs)], []
+        z_g = torch.from_numpy(goal)[None].to(vae.device)
         terminated = truncated = False
         while not (terminated or truncated) and steps > 0:
-            action = sac.act(torch.from_numpy(latents[-1])[None], z_g)[0].numpy()
+            action = sac.act(latents[-1][None], z_g)[0].cpu().numpy()
             obs, _, terminated, truncated, _ = env.step(action)
             frames.append(obs)
-            latents.append(vae.encode_mean(obs[None])[0])
+            latents.append(_encode(vae, obs))
             actions.append(action)
             steps -= 1
-        buffer.add_trajectory(np.stack(frames), np.stack(latents), np.stack(actions), goal, terminated=terminated)
+        buffer.add_trajectory(np.stack(frames), torch.stack(latents), np.stack(actions), goal, terminated=terminated)
+
+
+def _encode(vae: ConvVAE, frame: np.ndarray) -> torch.Tensor:
+    """z = mu(x) of one env frame, on the VAE's device."""
+    return vae.encode_mean(torch.from_numpy(frame[None]))[0]
 
 
 def _update_policy(sac: SAC, buffer: LatentReplayBuffer, counts: Counts, config: TrainConfig, epoch: int) -> dict:
-    totals = torch.zeros(3)
+    totals = torch.zeros(3, device=sac.device)  # summed where the losses are: no host sync per update
     for _ in range(counts.n_theta):
         batch = buffer.sample(config.batch_size, config.relabel_rollout, config.relabel_prior, config.reward_scale)
         losses = sac.update(batch)
@@ -279,15 +288,15 @@ def _evaluate(env: gym.Env, vae: ConvVAE, sac: SAC, episodes: int, path_length: 
     for _ in range(episodes):
         obs, info = env.reset()
         goal_image = info["goal_image"]
-        z_g = torch.from_numpy(vae.encode_mean(goal_image[None]))
+        z_g = _encode(vae, goal_image)[None]
         positions = [info["position"]]
         terminated = truncated = False
         while not (terminated or truncated):
-            z_s = torch.from_numpy(vae.encode_mean(obs[None]))
-            obs, _, terminated, truncated, info = env.step(sac.act(z_s, z_g, deterministic=True)[0].numpy())
+            z_s = _encode(vae, obs)[None]
+            obs, _, terminated, truncated, info = env.step(sac.act(z_s, z_g, deterministic=True)[0].cpu().numpy())
             positions.append(info["position"])
         metrics["image_distance"].append(image_distance(obs, goal_image))
-        metrics["latent_distance"].append(np.linalg.norm(vae.encode_mean(obs[None])[0] - z_g[0].numpy()))
+        metrics["latent_distance"].append(np.linalg.norm(vae.encode_mean(obs[None])[0] - z_g[0].cpu().numpy()))
         metrics["goal_distance"].append(info["goal_distance"])
         metrics["hand_distance"].append(info.get("hand_distance", info["goal_distance"]))
         metrics["puck_distance"].append(info.get("puck_distance", 0.0))

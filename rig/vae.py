@@ -66,9 +66,11 @@ class ElboTerms:
         return CONVENTIONS[convention].test_weight * self.sse + self.beta * self.kl
 
 
-def to_tensor(frames: np.ndarray) -> torch.Tensor:
-    """uint8 (B, 48, 48, 3) env images -> float32 (B, 3, 48, 48) in [0, 1], the learner's one layout."""
-    return torch.from_numpy(np.ascontiguousarray(frames)).permute(0, 3, 1, 2).float().div_(255.0)
+def to_tensor(frames: np.ndarray | torch.Tensor, device: torch.device | str = "cpu") -> torch.Tensor:
+    """uint8 (B, 48, 48, 3) env images -> float32 (B, 3, 48, 48) in [0, 1] on `device`, the learner's one
+    layout. They travel as uint8, a quarter of the bytes."""
+    frames = torch.from_numpy(np.ascontiguousarray(frames)) if isinstance(frames, np.ndarray) else frames
+    return frames.to(device).permute(0, 3, 1, 2).float().div_(255.0)
 
 
 class ConvVAE(nn.Module):
@@ -109,13 +111,18 @@ class ConvVAE(nn.Module):
         z = mu + torch.randn_like(mu) * (0.5 * logvar).exp() if sample else mu
         return self.decode(z), mu, logvar
 
+    @property
+    def device(self) -> torch.device:
+        return self.fc_mu.weight.device
+
     @torch.no_grad()
-    def encode_mean(self, frames: np.ndarray, batch_size: int = 2048) -> np.ndarray:
-        """Encoder means z = mu(x) of uint8 HWC frames, as float32 (N, latent_dim)."""
-        out = np.empty((len(frames), self.latent_dim), dtype=np.float32)
+    def encode_mean(self, frames: np.ndarray | torch.Tensor, batch_size: int = 2048) -> np.ndarray | torch.Tensor:
+        """Encoder means z = mu(x) of uint8 HWC frames, float32 (N, latent_dim): a numpy array for a numpy
+        array, a tensor on the VAE's device for a tensor (on any device)."""
+        out = torch.empty((len(frames), self.latent_dim), device=self.device)
         for start in range(0, len(frames), batch_size):
-            out[start:start + batch_size] = self.encode(to_tensor(frames[start:start + batch_size]))[0].numpy()
-        return out
+            out[start:start + batch_size] = self.encode(to_tensor(frames[start:start + batch_size], self.device))[0]
+        return out.cpu().numpy() if isinstance(frames, np.ndarray) else out
 
 
 def elbo_terms(x: torch.Tensor, x_hat: torch.Tensor, mu: torch.Tensor,
@@ -134,10 +141,10 @@ class VAETrainer:
         self.vae, self.beta, self.convention = vae, beta, CONVENTIONS[convention]
         self.optimizer = torch.optim.Adam(vae.parameters(), lr=lr, fused=True)
 
-    def train_step(self, frames: np.ndarray, pretraining: bool = False) -> float:
+    def train_step(self, frames: np.ndarray | torch.Tensor, pretraining: bool = False) -> float:
         """One Adam step on a batch; returns its L (with the pretraining or the online weight)."""
         self.vae.train()
-        x = to_tensor(frames)
+        x = to_tensor(frames, self.vae.device)
         sse, kl = elbo_terms(x, *self.vae(x))
         w = self.convention.pretrain_weight if pretraining else self.convention.online_weight
         loss = w * sse + self.beta * kl
@@ -147,12 +154,12 @@ class VAETrainer:
         return loss.item()
 
     @torch.no_grad()
-    def evaluate(self, batches: list[np.ndarray]) -> ElboTerms:
+    def evaluate(self, batches: list[np.ndarray | torch.Tensor]) -> ElboTerms:
         """The means over test batches of L and of its terms."""
         self.vae.eval()
         totals = np.zeros(2)
         for frames in batches:
-            x = to_tensor(frames)
+            x = to_tensor(frames, self.vae.device)
             totals += [term.item() for term in elbo_terms(x, *self.vae(x, sample=False))]
         sse, kl = (float(v) for v in totals / len(batches))
         recon = self.convention.test_weight * sse

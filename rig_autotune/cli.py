@@ -46,6 +46,7 @@ def _add_train(subparsers) -> None:
     p.add_argument("--bf16", action="store_true",
                    help="SAC's matrix products in bfloat16: several times faster at the paper's sizes on CPUs with AMX")
     _add_elbo_args(p)
+    _add_device_arg(p)
     p.add_argument("--out", type=Path, help="run folder (default: runs/ENV-MODE-PROFILE-sSEED)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=_train)
@@ -58,7 +59,14 @@ def _add_elbo_args(p) -> None:
     p.add_argument("--beta", type=float, help="KL weight of the -beta-ELBO (default 20, the reference's)")
 
 
+def _add_device_arg(p) -> None:
+    p.add_argument("--device", default="auto",
+                   help="auto (the default: the first CUDA GPU when torch sees one, else the CPU), cpu, cuda or "
+                        "cuda:N; workers of a study each take their own GPU while there are enough, else share")
+
+
 def _train(args) -> None:
+    from rig.device import resolve
     from rig.envs import env_schedule
     from rig.run_dir import RunWriter
     from rig.trainer import NonFiniteLossError, train
@@ -72,12 +80,13 @@ def _train(args) -> None:
         env_schedule(args.env)
         config = make_config(args.profile, env=args.env, mode=args.mode, xi=args.xi, seed=args.seed,
                              epochs=args.epochs, threads=args.threads, sac_bf16=args.bf16 or None,
-                             elbo_convention=args.elbo_convention, beta=args.beta, **fixed_counts)
+                             elbo_convention=args.elbo_convention, beta=args.beta, device=resolve(args.device),
+                             **fixed_counts)
         out = args.out or Path("runs") / f"{args.env}-{args.mode}-{args.profile}-s{args.seed}"
         writer = RunWriter(out, config)
     except ValueError as error:
         fail(str(error))
-    print(describe(config), file=sys.stderr)
+    _print_start(config)
     progress = _Progress(config.epochs, disable=args.quiet)
 
     def callback(stats):
@@ -113,6 +122,14 @@ class _Progress:
         self.bar.close()
 
 
+def _print_start(config) -> None:
+    """The profile's values and the device the run took, before it starts."""
+    from rig import device
+
+    print(describe(config), file=sys.stderr)
+    print(device.describe(config), file=sys.stderr)
+
+
 def _positive(text: str) -> int:
     try:
         value = int(text)
@@ -135,6 +152,7 @@ def _add_worker_args(p) -> None:
     p.add_argument("--workers", type=_positive, default=4, help="worker processes (default 4)")
     p.add_argument("--threads", type=_positive,
                    help="threads per worker (default: cores // workers, at least 1)")
+    _add_device_arg(p)
 
 
 def _add_study(subparsers) -> None:
@@ -193,6 +211,7 @@ def _add_dashboard(subparsers) -> None:
 
 def _study(args) -> None:
     from harness.definition import load
+    from harness.devices import for_workers
     from harness.prepare import prepare_tpe
     from harness.storage import resolve
     from rig.envs import env_schedule
@@ -201,35 +220,40 @@ def _study(args) -> None:
     try:
         env_schedule(args.env)
         definition = load(args.env)
+        devices = for_workers(args.device, args.workers)
         target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=False)
         names = prepare_tpe(target, definition, modes, args.profile, args.trials or definition.trials, args.heartbeat)
     except ValueError as error:
         fail(str(error))
-    _run_workers(target, names, args)
+    _run_workers(target, names, args, devices)
 
 
 def _worker(args) -> None:
+    from harness.devices import for_workers
     from harness.plan import StudyPlan
     from harness.storage import load_study, resolve
 
     try:
+        devices = for_workers(args.device, args.workers)
         target = resolve(None, args.db, args.storage, args.artifacts, must_exist=True)
         storage = target.open()
         for name in args.study:
             StudyPlan.from_study(load_study(storage, name))
     except ValueError as error:
         fail(str(error))
-    _run_workers(target, args.study, args)
+    _run_workers(target, args.study, args, devices)
 
 
 def _confirm(args) -> None:
     from harness.definition import load
+    from harness.devices import for_workers
     from harness.prepare import prepare_confirm
     from harness.storage import resolve
     from rig.envs import env_schedule
 
     try:
         env_schedule(args.env)
+        devices = for_workers(args.device, args.workers)
         definition = load(args.env)
         seeds = args.seeds or len(definition.confirm_seeds)
         if seeds > len(definition.confirm_seeds):
@@ -239,13 +263,13 @@ def _confirm(args) -> None:
         name = prepare_confirm(target, definition, args.profile, seeds, args.heartbeat)
     except ValueError as error:
         fail(str(error))
-    _run_workers(target, [name], args)
+    _run_workers(target, [name], args, devices)
 
 
-def _run_workers(target, names: list[str], args) -> None:
+def _run_workers(target, names: list[str], args, devices) -> None:
     from harness.launch import default_threads, run_workers
 
-    sys.exit(run_workers(target, names, args.workers, args.threads or default_threads(args.workers)))
+    sys.exit(run_workers(target, names, args.workers, args.threads or default_threads(args.workers), devices))
 
 
 def _dashboard(args) -> None:
@@ -275,18 +299,20 @@ def _add_calibrate(subparsers) -> None:
                                                              "and the paper's xi for ENV)")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1; 0: torch's default)")
     _add_elbo_args(p)
+    _add_device_arg(p)
     p.set_defaults(run=_calibrate)
 
 
 def _calibrate(args) -> None:
     from harness.definition import load
     from rig.calibrate import calibrate
+    from rig.device import resolve
     from rig.envs import env_schedule
 
     try:
         env_schedule(args.env)
         config = make_config(args.profile, env=args.env, mode="autotune", seed=args.seed, threads=args.threads,
-                             elbo_convention=args.elbo_convention, beta=args.beta)
+                             elbo_convention=args.elbo_convention, beta=args.beta, device=resolve(args.device))
         try:
             definition = load(args.env)
         except ValueError:  # an env without a study definition: the paper's range, no paper value
@@ -298,7 +324,7 @@ def _calibrate(args) -> None:
             raise ValueError("--xi must be > 0")
     except ValueError as error:
         fail(str(error))
-    print(describe(config), file=sys.stderr)
+    _print_start(config)
     result = calibrate(config, xis, xi_range)
     terms = result.pretrain
     print(f"{args.env}, profile {args.profile}, seed {args.seed}: L = {terms.neg_elbo:.0f} after pretraining "
