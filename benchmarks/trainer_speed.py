@@ -36,10 +36,8 @@ class _LatentStateEnv:
 
 
 def _sac_rates(hidden: tuple[int, ...], batch_size: int, updates: int, bf16: bool = False,
-               device: str = "cpu") -> tuple[float, float]:
-    from stable_baselines3 import SAC as SB3SAC
-    from stable_baselines3.common.logger import configure
-
+               device: str = "cpu", sb3: bool = True) -> tuple[float, float]:
+    """(rig's, SB3's) updates/s; SB3's is NaN when `sb3` is False."""
     from rig.buffer import LatentReplayBuffer
     from rig.sac import SAC
 
@@ -57,6 +55,13 @@ def _sac_rates(hidden: tuple[int, ...], batch_size: int, updates: int, bf16: boo
     def our_update():
         ours.update(buffer.sample(batch_size, 0.2, 0.5))
 
+    our_update()  # warm-up
+    ours_rate = _timed(lambda: [our_update() for _ in range(updates)], updates, device)
+    if not sb3:
+        return ours_rate, float("nan")
+    from stable_baselines3 import SAC as SB3SAC
+    from stable_baselines3.common.logger import configure
+
     theirs = SB3SAC("MlpPolicy", _LatentStateEnv(2 * latent, action_dim), batch_size=batch_size,
                     buffer_size=transitions, learning_starts=0, policy_kwargs=dict(net_arch=list(hidden)),
                     device=device, seed=0)
@@ -66,8 +71,7 @@ def _sac_rates(hidden: tuple[int, ...], batch_size: int, updates: int, bf16: boo
         theirs.replay_buffer.add(obs, obs, rng.uniform(-1, 1, (1, action_dim)), np.array([-1.0]),
                                  np.array([False]), [{}])
 
-    our_update(), theirs.train(gradient_steps=5, batch_size=batch_size)  # warm-up
-    ours_rate = _timed(lambda: [our_update() for _ in range(updates)], updates, device)
+    theirs.train(gradient_steps=5, batch_size=batch_size)  # warm-up
     theirs_rate = _timed(lambda: theirs.train(gradient_steps=updates, batch_size=batch_size), updates, device)
     return ours_rate, theirs_rate
 
