@@ -10,7 +10,7 @@ Prints, and writes to DIR/gpu-check.txt line by line (a run stopped at its limit
   time before the first epoch (goal images, VAE pretraining, warm-up);
 - the projected hours of one trial (the definition's 50 epochs) and of a 40-trial study at 4 workers, with
   one GPU per worker and with the 4 sharing one.
-`--device cpu --profile smoke` runs every step in a minute, to check the script without a GPU.
+`--device cpu --profile smoke --updates 2` runs every step in a few minutes, to check the script without a GPU.
 """
 
 from __future__ import annotations
@@ -42,18 +42,19 @@ class _Log:
                 f.write(line + "\n")
 
 
-def _shared_sac_rate(device: str, barrier, queue) -> None:
+def _shared_sac_rate(device: str, updates: int, barrier, queue) -> None:
     torch.set_num_threads(1)
-    _sac_rates((400, 300), 1024, 10, device=device, sb3=False)  # CUDA context and kernels before the start
+    _sac_rates((400, 300), 1024, 2, device=device, sb3=False)  # CUDA context and kernels before the start
     barrier.wait()
-    queue.put(_sac_rates((400, 300), 1024, 150, device=device, sb3=False)[0])
+    queue.put(_sac_rates((400, 300), 1024, updates, device=device, sb3=False)[0])
 
 
-def shared_sac_rate(device: str, processes: int) -> float:
+def shared_sac_rate(device: str, processes: int, updates: int) -> float:
     """Updates/s of `processes` processes training SAC on one device at once, added up."""
     context = multiprocessing.get_context("spawn")
     barrier, queue = context.Barrier(processes), context.Queue()
-    procs = [context.Process(target=_shared_sac_rate, args=(device, barrier, queue)) for _ in range(processes)]
+    procs = [context.Process(target=_shared_sac_rate, args=(device, updates, barrier, queue))
+             for _ in range(processes)]
     for proc in procs:
         proc.start()
     rates = [queue.get() for _ in procs]
@@ -111,6 +112,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--device", default="cuda:0")
     parser.add_argument("--profile", default="paper")
     parser.add_argument("--threads", type=int, default=4, help="torch threads per run (16 cores / 4 workers)")
+    parser.add_argument("--updates", type=int, default=300, help="SAC updates per timed run")
     parser.add_argument("--out", type=Path, help="folder for gpu-check.txt")
     args = parser.parse_args(argv)
     if args.out:
@@ -121,11 +123,11 @@ def main(argv: list[str] | None = None) -> None:
     log(f"gpu check on {args.device} ({name}), torch {torch.__version__}")
 
     for bf16 in (False, True):
-        ours, theirs = _sac_rates((400, 300), 1024, 300, bf16, args.device)
+        ours, theirs = _sac_rates((400, 300), 1024, args.updates, bf16, args.device)
         log(f"SAC (400, 300) batch 1024, rig {'bfloat16' if bf16 else 'float32 '}: {ours:7.1f} updates/s; "
             f"SB3 (float32) {theirs:7.1f} updates/s; ratio {ours / theirs:4.2f}x")
-    single = _sac_rates((400, 300), 1024, 150, device=args.device, sb3=False)[0]
-    shared = shared_sac_rate(args.device, WORKERS)
+    single = _sac_rates((400, 300), 1024, args.updates // 2, device=args.device, sb3=False)[0]
+    shared = shared_sac_rate(args.device, WORKERS, args.updates // 2)
     slowdown = max(1.0, WORKERS * single / shared)
     log(f"SAC float32, {WORKERS} processes on one device: {shared:7.1f} updates/s together "
         f"({single:.1f} alone): each runs {slowdown:.2f}x slower than alone")
