@@ -1,26 +1,28 @@
-"""The parent of the workers: starts them, relays their lines, shows one live line per study, stops
-them on Ctrl-C; and the dashboard.
+"""The parent of the workers: starts them (again, after a crash), relays their lines, shows one live
+line per study, stops them on Ctrl-C, SIGTERM or SIGHUP; and the dashboard.
 
 Workers run in their own session, so a Ctrl-C reaches the parent only; it passes one SIGINT to each
-worker, whose running trial is then failed and requeued, and a rerun resumes from there.
+worker, whose running trial is then failed and requeued, and a rerun resumes from there. A parent that
+dies without a word (kill -9) leaves workers that notice it within a second and stop the same way.
 """
 
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import subprocess
 import sys
 import threading
 import time
+from contextlib import contextmanager
 from datetime import datetime
+from typing import Iterator
 
 import optuna
 from tqdm import tqdm
 
 from harness.plan import StudyPlan, Tally
-from harness.storage import StorageTarget, load_study
+from harness.storage import STORAGE_VAR, StorageTarget, load_study
 from rig.config import describe, make_config
 
 THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
@@ -29,6 +31,10 @@ POLL_S = 2.0
 """how often the progress lines are refreshed from the storage"""
 STOP_WAIT_S = 60.0
 """how long a worker gets to requeue its trial after Ctrl-C before it is killed"""
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+"""what stops a study: Ctrl-C, `timeout` or systemd, a closed terminal"""
+RESPAWNS = 3
+"""how often a crashed worker is started again (a worker that crashes at once must not loop for ever)"""
 
 
 def default_threads(workers: int) -> int:
@@ -39,66 +45,129 @@ def default_threads(workers: int) -> int:
 
 def run_workers(target: StorageTarget, names: list[str], workers: int, threads: int) -> int:
     """Runs `workers` worker processes on the studies until all are done; the exit code: 0 when every
-    study reached its budget, 1 when not, 130 after Ctrl-C."""
+    study reached its budget, 1 when not, 128 + the signal after Ctrl-C (130), SIGTERM or SIGHUP."""
     storage = target.open()
     studies = {name: load_study(storage, name) for name in names}
     plans = {name: StudyPlan.from_study(study) for name, study in studies.items()}
     if all(_tally(studies[name]).finished(plan) for name, plan in plans.items()):
-        _summary(studies, plans)
-        return 0
-    command = [sys.executable, "-m", "harness.worker", "--storage", target.url, "--artifacts", str(target.artifacts),
-               "--threads", str(threads)] + [arg for name in names for arg in ("--study", name)]
-    env = {**os.environ, **{var: str(threads) for var in THREAD_VARS}}
+        return 0 if _summary(studies, plans) else 1
     for profile in sorted({plan.profile for plan in plans.values()}):
         print(describe(make_config(profile)), file=sys.stderr)
     print(f"{workers} workers x {threads} thread(s) on {target.shown}", file=sys.stderr)
     started = datetime.now()
-    procs = [subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                              start_new_session=True) for _ in range(workers)]
-    relays = [threading.Thread(target=_relay, args=(i, proc), daemon=True) for i, proc in enumerate(procs)]
-    for relay in relays:
-        relay.start()
+    pool = _Pool(target, names, workers, threads)
     progress = _Progress(studies, plans, workers)
     try:
-        while any(proc.poll() is None for proc in procs):
-            progress.update()
-            time.sleep(POLL_S)
-    except KeyboardInterrupt:
-        _stop(procs)
+        with _stop_signals():
+            while pool.poll(lambda: all(_tally(studies[n]).finished(plan) for n, plan in plans.items())):
+                progress.update()
+                time.sleep(POLL_S)
+    except _Stopped as stopped:
+        pool.stop()
         progress.update()
         progress.close()
-        print("interrupted: running trials were requeued; rerun the same command to resume", file=sys.stderr)
-        return 130
-    for relay in relays:
-        relay.join()
+        print(f"interrupted by {stopped.signal.name}: running trials were requeued; rerun the same command to "
+              "resume", file=sys.stderr)
+        return 128 + stopped.signal
+    finally:
+        pool.stop()  # an exception of the progress lines, too, must not leave the workers running
+    pool.join_relays()
     progress.update()
     progress.close()
-    for i, proc in enumerate(procs):
-        if proc.returncode:
-            how = f"was killed by {signal.Signals(-proc.returncode).name}" if proc.returncode < 0 \
-                else f"exited with code {proc.returncode}"
-            print(f"worker {i} (pid {proc.pid}) {how}", file=sys.stderr)
     finished = _summary(studies, plans)
     _report_time(studies, started, workers)
     return 0 if finished else 1
 
 
+class _Stopped(Exception):
+    """A signal that stops the study: SIGINT (Ctrl-C), SIGTERM (timeout, systemd) or SIGHUP (a closed terminal)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signal = signal.Signals(signum)
+
+
+@contextmanager
+def _stop_signals() -> Iterator[None]:
+    def stop(signum, _frame):
+        for sig in STOP_SIGNALS:  # a second signal must not interrupt the stopping
+            signal.signal(sig, signal.SIG_IGN)
+        raise _Stopped(signum)
+
+    previous = {sig: signal.signal(sig, stop) for sig in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+class _Pool:
+    """The worker processes, in their own session (a Ctrl-C reaches the parent only). A worker that
+    crashes (killed, or an exit code other than 0, 2 for its one-line error and 130 for an interrupt)
+    is started again while the studies are unfinished, up to RESPAWNS times per worker."""
+
+    def __init__(self, target: StorageTarget, names: list[str], workers: int, threads: int):
+        self._command = [sys.executable, "-m", "harness.worker", "--artifacts", str(target.artifacts),
+                         "--threads", str(threads), "--parent", str(os.getpid())] + \
+                        [arg for name in names for arg in ("--study", name)]
+        # The URL in the environment, not in argv: a password there would show in every user's `ps`.
+        self._env = {**os.environ, STORAGE_VAR: target.url, **{var: str(threads) for var in THREAD_VARS}}
+        self._procs: list[subprocess.Popen] = []
+        self._relays: list[threading.Thread] = []
+        self._respawns = [0] * workers
+        self._reported: set[int] = set()
+        for index in range(workers):
+            self._start(index)
+
+    def _start(self, index: int) -> None:
+        proc = subprocess.Popen(self._command, env=self._env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                text=True, start_new_session=True)
+        relay = threading.Thread(target=_relay, args=(index, proc), daemon=True)
+        relay.start()
+        if index < len(self._procs):
+            self._procs[index] = proc
+        else:
+            self._procs.append(proc)
+        self._relays.append(relay)
+
+    def poll(self, finished) -> bool:
+        """Whether a worker still runs, after starting again those that crashed while work is left."""
+        for index, proc in enumerate(self._procs):
+            if proc.poll() is None or proc.returncode in (0, 130) or proc.pid in self._reported:
+                continue
+            self._reported.add(proc.pid)
+            how = f"was killed by {signal.Signals(-proc.returncode).name}" if proc.returncode < 0 \
+                else f"exited with code {proc.returncode}"
+            again = proc.returncode != 2 and self._respawns[index] < RESPAWNS and not finished()
+            tqdm.write(f"worker {index} (pid {proc.pid}) {how}" + ("; starting it again" if again else ""),
+                       file=sys.stderr)
+            if again:
+                self._respawns[index] += 1
+                self._start(index)
+        return any(proc.poll() is None for proc in self._procs)
+
+    def stop(self) -> None:
+        """SIGINT to each running worker, which then requeues its trial; killed after STOP_WAIT_S."""
+        for proc in self._procs:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + STOP_WAIT_S
+        for proc in self._procs:
+            try:
+                proc.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+    def join_relays(self) -> None:
+        for relay in self._relays:
+            relay.join()
+
+
 def _relay(index: int, proc: subprocess.Popen) -> None:
     for line in proc.stdout:
         tqdm.write(f"[worker {index} pid {proc.pid}] {line.rstrip()}", file=sys.stderr)
-
-
-def _stop(procs: list[subprocess.Popen]) -> None:
-    for proc in procs:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-    deadline = time.monotonic() + STOP_WAIT_S
-    for proc in procs:
-        try:
-            proc.wait(max(0.0, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
 
 
 def _tally(study: optuna.Study) -> Tally:
@@ -173,11 +242,8 @@ def _report_time(studies: dict[str, optuna.Study], started: datetime, workers: i
 
 
 def serve_dashboard(target: StorageTarget, port: int) -> None:
-    """optuna-dashboard on the storage, bound to 127.0.0.1; replaces this process."""
-    executable = shutil.which("optuna-dashboard", path=os.path.dirname(sys.executable)) or \
-        shutil.which("optuna-dashboard")
-    if executable is None:
-        raise ValueError("optuna-dashboard is not installed (pip install optuna-dashboard)")
-    target.artifacts.mkdir(parents=True, exist_ok=True)
-    os.execv(executable, [executable, target.url, "--host", "127.0.0.1", "--port", str(port),
-                          "--artifact-dir", str(target.artifacts)])
+    """optuna-dashboard on the storage, bound to 127.0.0.1, in this process: its command line takes the
+    storage URL only as an argument, which would show a password in every user's `ps`."""
+    import optuna_dashboard
+
+    optuna_dashboard.run_server(target.open(), host="127.0.0.1", port=port, artifact_store=target.artifact_store())

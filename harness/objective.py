@@ -6,7 +6,7 @@ short window still measures where training ended rather than how fast it got the
 
 Each trial records (user attributes): method, mode, seed, config (the resolved TrainConfig), worker
 (host:pid), series (a list per epochs.csv column, one entry per epoch), cost (totals), and after an
-exception its error; as intermediate values the image distance of every epoch; as an artifact the
+exception its error (recorded by the worker, whatever raised it); as intermediate values the image distance of every epoch; as an artifact the
 evaluation trajectories (`trajectories.npz`, id in the user attribute trajectories_artifact).
 """
 
@@ -63,12 +63,8 @@ def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifac
 
     try:
         train(config, recorder)
-    except optuna.TrialPruned:
+    except Exception:  # pruned, NaN, out of memory, ...: the epochs done are kept; the worker records why
         save()
-        raise
-    except Exception as error:  # NaN, out of memory, ...: the epochs done and the reason are kept
-        save()
-        trial.set_user_attr("error", f"{type(error).__name__}: {error}")
         raise
     # Not saved on KeyboardInterrupt: the trial is requeued, and its retry must not inherit a partial series.
     save()

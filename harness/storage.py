@@ -6,9 +6,11 @@ Every check here runs before anything is created, so bad input leaves what is st
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import hashlib
 import sqlite3
+import tempfile
 import time
 import warnings
 from contextlib import contextmanager, nullcontext
@@ -20,6 +22,7 @@ import optuna
 import sqlalchemy
 from optuna.artifacts import FileSystemArtifactStore
 from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
+from optuna.storages._rdb.models import BaseModel as _OptunaTables
 
 import studies
 
@@ -30,7 +33,12 @@ CREATE_ATTEMPTS = 5
 """tries at opening a storage whose schema another process is creating at the same moment"""
 MAX_RETRIES = 3
 """a trial whose worker died is retried this often, then given up (and TPE samples a new one)"""
+LOCK_TIMEOUT_S = 300
+"""how long a worker waits for the claim lock, held for milliseconds, before it gives up with an error"""
+STORAGE_VAR = "RIG_AUTOTUNE_STORAGE"
+"""the environment variable that hands the storage URL (and its password) to workers instead of argv"""
 _SQLITE_HEADER = b"SQLite format 3\x00"
+_OPTUNA_TABLES = frozenset(_OptunaTables.metadata.tables) | {"alembic_version"}
 _LOCK_KEY = int.from_bytes(hashlib.sha256(b"rig-autotune claim").digest()[:8], "big", signed=True)
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)  # the progress lines and the workers' lines say it once
@@ -87,7 +95,8 @@ class StorageTarget:
             except (sqlalchemy.exc.OperationalError, sqlalchemy.exc.IntegrityError) as error:
                 # Processes creating a new DB's schema at once (workers, a dashboard, a report): the
                 # losers' CREATE TABLE or version row fails, and soon the schema they wanted exists.
-                if attempt + 1 < CREATE_ATTEMPTS and ("already exists" in str(error) or "UNIQUE" in str(error)):
+                message = str(error).lower()  # SQLite says "UNIQUE constraint failed", PostgreSQL "duplicate key ... unique"
+                if attempt + 1 < CREATE_ATTEMPTS and ("already exists" in message or "unique" in message):
                     time.sleep(0.2 * (attempt + 1))
                     continue
                 raise ValueError(f"cannot open storage {self.shown}: {_first_line(error)}") from None
@@ -97,6 +106,20 @@ class StorageTarget:
     def artifact_store(self) -> FileSystemArtifactStore:
         self.artifacts.mkdir(parents=True, exist_ok=True)
         return FileSystemArtifactStore(str(self.artifacts))
+
+    def check_artifacts(self) -> None:
+        """ValueError with one line unless the artifact folder can be written (or created); creates nothing."""
+        folder = self.artifacts
+        while not folder.exists() and folder != folder.parent:
+            folder = folder.parent
+        try:
+            if not folder.is_dir():
+                raise NotADirectoryError(errno.ENOTDIR, "not a directory")
+            with tempfile.TemporaryFile(dir=folder):  # a probe: a read-only or full disk fails here, root or not
+                pass
+        except OSError as error:
+            raise ValueError(f"cannot write the artifact folder {str(self.artifacts)!r}: "
+                             f"{str(folder)!r} {error.strerror or error}") from None
 
     def lock(self) -> ClaimLock:
         return ClaimLock(self)
@@ -114,13 +137,29 @@ class ClaimLock:
 
     @contextmanager
     def held(self) -> Iterator[None]:
+        """ValueError with one line after LOCK_TIMEOUT_S: a holder that hangs (a stopped process, a lost
+        connection the server has not noticed) must not stall every worker silently."""
         if self._path is not None:
             with self._path.open("a") as handle:
-                fcntl.flock(handle, fcntl.LOCK_EX)
+                deadline = time.monotonic() + LOCK_TIMEOUT_S
+                while True:
+                    try:
+                        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                        break
+                    except BlockingIOError:
+                        if time.monotonic() > deadline:
+                            raise ValueError(f"{self._path} held by another process for over {LOCK_TIMEOUT_S} s") \
+                                from None
+                        time.sleep(0.05)
                 yield
             return
         with self._engine.connect() as connection:
-            connection.execute(sqlalchemy.text("SELECT pg_advisory_lock(:key)"), {"key": _LOCK_KEY})
+            # lock_timeout bounds the wait for any lock, advisory ones included.
+            connection.execute(sqlalchemy.text(f"SET lock_timeout = '{LOCK_TIMEOUT_S}s'"))
+            try:
+                connection.execute(sqlalchemy.text("SELECT pg_advisory_lock(:key)"), {"key": _LOCK_KEY})
+            except sqlalchemy.exc.OperationalError as error:
+                raise ValueError(f"the claim lock: {_first_line(getattr(error, 'orig', error))}") from None
             try:
                 yield
             finally:
@@ -177,11 +216,12 @@ def _check_sqlite(path: Path, must_exist: bool) -> None:
             raise ValueError(f"{str(path)!r} is not a SQLite database")
         return  # an empty file: SQLite makes it a database
     try:
-        with sqlite3.connect(f"{path.as_uri()}?mode=ro", uri=True) as connection:
+        with sqlite3.connect(f"{path.as_uri()}?mode=ro", uri=True, timeout=SQLITE_TIMEOUT_S) as connection:
             tables = {row[0] for row in connection.execute("SELECT name FROM sqlite_master WHERE type='table'")}
     except sqlite3.Error as error:
         raise ValueError(f"cannot read database {str(path)!r}: {error}") from None
-    if tables and not {"studies", "trials", "alembic_version"} <= tables:
+    # Some of Optuna's tables and nothing else: another process is writing the schema of a new DB right now.
+    if not (tables <= _OPTUNA_TABLES or {"studies", "trials", "alembic_version"} <= tables):
         raise ValueError(f"{str(path)!r} is a SQLite database but not an Optuna storage")
 
 
@@ -200,6 +240,16 @@ def _check_connects(url: sqlalchemy.engine.URL) -> None:
 def _first_line(error: BaseException) -> str:
     lines = [line.strip() for line in str(error).splitlines() if line.strip()]
     return lines[0] if lines else type(error).__name__
+
+
+def trials_with_heartbeat(storage: RDBStorage, trial_ids: list[int]) -> set[int]:
+    """Those of the trials that have a heartbeat row (Optuna's schema; its API says only which are stale)."""
+    if not trial_ids:
+        return set()
+    query = sqlalchemy.text("SELECT trial_id FROM trial_heartbeats WHERE trial_id IN :ids").bindparams(
+        sqlalchemy.bindparam("ids", expanding=True))
+    with storage.engine.connect() as connection:
+        return {row[0] for row in connection.execute(query, {"ids": trial_ids})}
 
 
 def load_study(storage: RDBStorage, name: str, sampler: optuna.samplers.BaseSampler | None = None) -> optuna.Study:

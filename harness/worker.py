@@ -1,36 +1,46 @@
 """A worker process: claims trials of its studies one at a time until every one of them is done.
 
 Started by `rig-autotune study|confirm|worker` as `python -m harness.worker`, one process per worker,
-with the thread limits already in its environment (OpenMP and BLAS read them when torch loads).
+with the thread limits and the storage URL in its environment (OpenMP and BLAS read the limits when
+torch loads; the URL may hold a password, which a command line would show to every user).
 
 Budget: a worker starts a trial only under the storage's claim lock, and only while COMPLETE + RUNNING
 < budget (TPE) or while a planned run is WAITING (confirm). A worker that dies (kill -9) leaves a RUNNING
 trial whose heartbeat stops; after the grace period any worker fails it and Optuna's retry callback
-requeues it (same parameters and seed) as WAITING, which the next claim takes first. So the study ends
-with exactly its budget of COMPLETE trials, and rerunning the same command adds none.
+requeues it (same parameters and seed) as WAITING, which the next claim takes first. A worker that died
+before the first heartbeat leaves a trial Optuna never marks stale; it is failed the same way once
+older than the grace. So the study ends with exactly its budget of COMPLETE trials, and rerunning the
+same command adds none. A worker whose parent dies (kill -9 included) stops as on Ctrl-C.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import signal
 import sys
 import threading
 import time
 import warnings
 from dataclasses import dataclass
+from datetime import datetime, timedelta
 
 import optuna
-from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
+from optuna.exceptions import UpdateFinishedTrialError
+from optuna.storages import RDBStorage
 from optuna.trial import TrialState
 
 from harness.objective import run_trial
 from harness.plan import StudyPlan, Tally
-from harness.storage import MAX_RETRIES, ClaimLock, StorageTarget, load_study, resolve
+from harness.storage import STORAGE_VAR, ClaimLock, StorageTarget, load_study, resolve, trials_with_heartbeat
 
 POLL_S = 2.0
 """how often a worker with nothing to claim looks again (for a dead worker's trial, or for the end)"""
+PARENT_POLL_S = 1.0
+"""how often a worker checks that its parent still lives"""
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
+_MEANWHILE = "was failed meanwhile by another worker (its heartbeat came late); its retry runs it again"
 
 # ask/tell rather than optimize, so that the claim lock covers ask(); _Heartbeat does optimize's part.
 warnings.filterwarnings("ignore", message="Heartbeat of storage is supposed to be used with Study.optimize")
@@ -75,16 +85,39 @@ def _claim(joined: list[_Joined]) -> tuple[_Joined, optuna.Trial] | str:
     pending = False
     for j in joined:
         optuna.storages.fail_stale_trials(j.study)  # a dead worker's trial: FAIL, and requeued as WAITING
+        _fail_silent(j)
+        plan = StudyPlan.from_study(j.study)  # read at every claim: a rerun's --trials may have changed the budget
         tally = Tally.of(j.study.get_trials(deepcopy=False))
-        if tally.has_room(j.plan):
+        if tally.has_room(plan):
             trial = j.study.ask()  # takes a WAITING trial first
             j.storage.record_heartbeat(_trial_id(j, trial))  # a trial without a heartbeat never goes stale
             return j, trial
-        pending = pending or not tally.finished(j.plan)
+        pending = pending or not tally.finished(plan)
     return _WAIT if pending else _DONE
 
 
-def _trial_id(j: _Joined, trial: optuna.Trial) -> int:
+def _fail_silent(j: _Joined) -> None:
+    """Fails and requeues the RUNNING trials older than the grace that have no heartbeat: their worker
+    died between ask() and the first heartbeat (both under the claim lock, so no live worker is there)."""
+    cutoff = datetime.now() - timedelta(seconds=j.plan.grace_period_s)
+    old = [t for t in j.study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)) if t.datetime_start < cutoff]
+    ids = [_trial_id(j, t) for t in old]
+    beating = trials_with_heartbeat(j.storage, ids)
+    for trial_id in ids:
+        if trial_id not in beating:
+            _fail_and_retry(j, trial_id)
+
+
+def _fail_and_retry(j: _Joined, trial_id: int) -> None:
+    """FAIL, and requeued as WAITING by the storage's retry callback (as Optuna does for a stale heartbeat)."""
+    try:
+        j.storage.set_trial_state_values(trial_id, TrialState.FAIL)
+    except UpdateFinishedTrialError:  # another worker got there first
+        return
+    _retry(j, trial_id)
+
+
+def _trial_id(j: _Joined, trial: optuna.Trial | optuna.trial.FrozenTrial) -> int:
     return j.storage.get_trial_id_from_study_id_trial_number(j.study_id, trial.number)
 
 
@@ -97,7 +130,10 @@ class _Heartbeat:
 
     def _beat(self, storage: RDBStorage, trial_id: int, interval_s: int) -> None:
         while not self._stop.wait(interval_s):
-            storage.record_heartbeat(trial_id)
+            try:
+                storage.record_heartbeat(trial_id)
+            except Exception as error:  # one lost beat; a storage down for longer than the grace fails the trial
+                _say(f"heartbeat of trial id {trial_id} failed: {type(error).__name__}: {error}")
 
     def __enter__(self):
         self._thread.start()
@@ -111,35 +147,49 @@ def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int) -
     """Runs the claimed trial and tells its state; after an interrupt, requeues it and re-raises."""
     trial_id = _trial_id(j, trial)
     start = time.perf_counter()
-    value, state, interrupted = None, TrialState.COMPLETE, False
+    value, state, error, interrupted = None, TrialState.COMPLETE, None, False
     with _Heartbeat(j.storage, trial_id, j.plan.heartbeat_s):
         try:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)  # a pending interrupt lands in this try
             value = run_trial(trial, j.plan, target.artifact_store(), threads)
+            if not math.isfinite(value):
+                raise ValueError(f"the objective is {value}")
             line = f"{trial.params}: {value:.4f} in {time.perf_counter() - start:.1f} s"
         except optuna.TrialPruned as pruned:
             state, line = TrialState.PRUNED, str(pruned)
         except KeyboardInterrupt:
             state, line, interrupted = TrialState.FAIL, "interrupted; requeued", True
-        except Exception as error:  # the objective recorded it; the worker goes on with the next trial
-            state, line = TrialState.FAIL, f"failed: {type(error).__name__}: {error}"
+        except UpdateFinishedTrialError:  # it reported to a trial that another worker failed meanwhile
+            state, line = None, _MEANWHILE
+        except Exception as raised:  # training, the artifact folder or the storage: the worker goes on
+            value, state, error = None, TrialState.FAIL, f"{type(raised).__name__}: {raised}"
+            line = f"failed: {error}"
         finally:
             signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)  # the tell below is not interrupted
     try:
-        j.study.tell(trial, value, state=state)
-        if interrupted:
-            RetryHeartbeatStaleTrialCallback(max_retry=MAX_RETRIES)(j.study, j.storage.get_trial(trial_id))
-    except optuna.exceptions.UpdateFinishedTrialError:
-        line = "was failed meanwhile by another worker (its heartbeat came late); its retry runs it again"
-    print(f"{j.name} trial {trial.number} {line}", flush=True)
+        if state is not None:
+            if error is not None:  # the stop rule counts trials with an error, whatever raised it
+                trial.set_user_attr("error", error)
+            if j.study.tell(trial, value, state=state, skip_if_finished=True).state != state:
+                line = _MEANWHILE
+            elif interrupted:
+                _retry(j, trial_id)
+    except UpdateFinishedTrialError:  # failed by another worker between our read and our write
+        line = _MEANWHILE
+    _say(f"{j.name} trial {trial.number} {line}")
     if interrupted:
         raise KeyboardInterrupt
+
+
+def _retry(j: _Joined, trial_id: int) -> None:
+    j.storage.get_heartbeat_stale_trial_callback()(j.study, j.storage.get_trial(trial_id))
 
 
 def work(target: StorageTarget, names: list[str], threads: int) -> None:
     lock = target.lock()
     joined = [join(target, lock, name) for name in names]
     while True:
+        target.check_artifacts()  # before a claim: a trial it could not save would train for nothing
         # Blocked while claiming: an interrupt between ask() and the heartbeat would leave a trial
         # that is RUNNING for ever; it arrives once unblocked, inside _run's handler.
         signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
@@ -154,25 +204,48 @@ def work(target: StorageTarget, names: list[str], threads: int) -> None:
         time.sleep(POLL_S)
 
 
+def _say(line: str) -> None:
+    try:
+        print(line, flush=True)
+    except OSError:  # the parent that relayed the lines is gone; the storage holds what matters
+        pass
+
+
+def _watch_parent(parent: int) -> None:
+    """Interrupts the main thread once the parent is gone (a parent killed by kill -9 runs no handler)."""
+    main_thread = threading.main_thread().ident
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL_S)
+    signal.pthread_kill(main_thread, signal.SIGTERM)  # directed at the main thread: it waits while signals are blocked
+
+
 def _raise_interrupt(*_):
     raise KeyboardInterrupt
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m harness.worker", description=__doc__.splitlines()[0])
-    parser.add_argument("--storage", required=True, help="SQLAlchemy URL")
     parser.add_argument("--artifacts", required=True, help="artifact folder")
     parser.add_argument("--threads", type=int, required=True, help="torch threads")
     parser.add_argument("--study", action="append", required=True, help="study name (repeatable)")
+    parser.add_argument("--parent", type=int, help="stop when the process with this pid is no longer the parent")
     args = parser.parse_args(argv)
     signal.signal(signal.SIGTERM, _raise_interrupt)
+    if args.parent is not None:
+        # Started with the signals blocked, which it inherits: the kernel hands a signal that the main
+        # thread blocks to a thread that does not, and Python would then run the handler at once.
+        signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+        threading.Thread(target=_watch_parent, args=(args.parent,), daemon=True).start()
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)
     try:
-        target = resolve(None, None, args.storage, args.artifacts, must_exist=True)
+        if not os.environ.get(STORAGE_VAR):
+            raise ValueError(f"the storage URL must be in the environment variable {STORAGE_VAR}")
+        target = resolve(None, None, os.environ[STORAGE_VAR], args.artifacts, must_exist=True)
         work(target, args.study, args.threads)
     except KeyboardInterrupt:
         sys.exit(130)
     except ValueError as error:
-        print(f"worker: error: {error}", flush=True)
+        _say(f"worker: error: {error}")
         sys.exit(2)
 
 

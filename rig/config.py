@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -109,7 +110,8 @@ class TrainConfig:
 
     def __post_init__(self):
         _check(self.mode in ("autotune", "fixed"), f"mode must be 'autotune' or 'fixed', got {self.mode!r}")
-        _check(self.xi > 0, f"xi must be > 0, got {self.xi}")
+        _check(math.isfinite(self.xi) and self.xi > 0, f"xi must be finite and > 0, got {self.xi}")
+        _check(self.seed >= 0, f"seed must be >= 0, got {self.seed}")  # numpy's SeedSequence takes no negative seed
         for name in ("n_e", "n_b", "n_theta", "n_min", "n_b_min", "epochs", "max_path_length", "eval_episodes",
                      "latent_dim", "batch_size", "vae_batch_size", "elbo_batches", "elbo_batch_size",
                      "vae_pretrain_batch_size"):

@@ -2,15 +2,17 @@
 
 Bad input exits with code 2 and one line on stderr; a loss that turns NaN exits with code 1.
 A subcommand is an `_add_<name>(subparsers)` that sets `run=` to its handler, listed in SUBCOMMANDS;
-handlers import what they drive when they run, so that `--help` stays instant.
+handlers import what they drive when they run, so that `--help` stays quick.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
+from harness.storage import STORAGE_VAR
 from rig.config import PROFILES, describe, make_config
 
 
@@ -114,10 +116,19 @@ def _positive(text: str) -> int:
     return value
 
 
+def _port(text: str) -> int:
+    value = _positive(text)
+    if value > 65535:
+        raise argparse.ArgumentTypeError(f"must be a TCP port, 1 to 65535, got {value}")
+    return value
+
+
 def _add_storage_args(p, default: str) -> None:
     p.add_argument("--db", help=f"SQLite database file (default: {default})")
-    p.add_argument("--storage", help="a SQLAlchemy URL instead of --db: postgresql://user:pw@host/db (workers on "
-                                     "many machines) or sqlite:///path")
+    p.add_argument("--storage", default=os.environ.get(STORAGE_VAR) or None,
+                   help="a SQLAlchemy URL instead of --db: postgresql://user:pw@host/db (workers on many machines) or "
+                        f"sqlite:///path (default: the environment variable {STORAGE_VAR}, which keeps a password "
+                        "off the command line)")
     p.add_argument("--artifacts", help="folder of the trials' trajectories (default: DB-artifacts next to the "
                                        "SQLite file, else studies/artifacts)")
 
@@ -177,7 +188,7 @@ def _add_dashboard(subparsers) -> None:
     p = subparsers.add_parser("dashboard", help="optuna-dashboard on a storage, bound to 127.0.0.1",
                               description="Serve optuna-dashboard on the storage at http://127.0.0.1:PORT.")
     p.add_argument("--env", default="nowall", help="whose default database to show (default: nowall)")
-    p.add_argument("--port", type=_positive, default=8080, help="(default 8080)")
+    p.add_argument("--port", type=_port, default=8080, help="(default 8080)")
     _add_storage_args(p, "studies/ENV.db")
     p.set_defaults(run=_dashboard)
 
@@ -193,6 +204,7 @@ def _study(args) -> None:
         env_schedule(args.env)
         definition = load(args.env)
         target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=False)
+        target.check_artifacts()
         names = prepare_tpe(target, definition, modes, args.profile, args.trials or definition.trials, args.heartbeat)
     except ValueError as error:
         fail(str(error))
@@ -205,6 +217,7 @@ def _worker(args) -> None:
 
     try:
         target = resolve(None, args.db, args.storage, args.artifacts, must_exist=True)
+        target.check_artifacts()
         storage = target.open()
         for name in args.study:
             StudyPlan.from_study(load_study(storage, name))
@@ -227,6 +240,7 @@ def _confirm(args) -> None:
             raise ValueError(f"--seeds {seeds}: the study definition of {args.env} defines {len(definition.confirm_seeds)} seeds")
         # With given values (the curricula) nothing needs to exist before; otherwise the TPE studies do.
         target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=definition.given is None)
+        target.check_artifacts()
         name = prepare_confirm(target, definition, args.profile, seeds, args.heartbeat)
     except ValueError as error:
         fail(str(error))
@@ -245,10 +259,13 @@ def _dashboard(args) -> None:
 
     try:
         target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=True)
+        target.check_artifacts()
         print(f"optuna-dashboard on {target.shown}: http://127.0.0.1:{args.port}", file=sys.stderr)
         serve_dashboard(target, args.port)
     except ValueError as error:
         fail(str(error))
+    except KeyboardInterrupt:
+        sys.exit(130)
 
 
 SUBCOMMANDS = (_add_train, _add_study, _add_worker, _add_confirm, _add_dashboard)

@@ -58,9 +58,35 @@ def resolve_env_id(name: str) -> str:
 def env_schedule(name: str, scale: float = 1.0) -> tuple[tuple[int, str], ...]:
     """(first epoch, env name) of each stage: one stage for a plain env, several for a curriculum."""
     if name not in CURRICULA:
-        resolve_env_id(name)
+        if name not in ENV_IDS:  # a user's gymnasium id: checked once here, not at every epoch's envs
+            check_goal_interface(name)
         return ((0, name),)
     return tuple((round(start * scale), stage) for start, stage in CURRICULA[name])
+
+
+GOAL_STEP_KEYS = ("goal_distance", "success", "position", "goal_position")
+"""what the trainer reads from every step's info"""
+
+
+def check_goal_interface(name: str) -> None:
+    """ValueError naming every part of the goal interface that env `name` lacks: 48x48x3 uint8
+    observations, info["goal_image"] at reset, and GOAL_STEP_KEYS in every step's info."""
+    env = make_env(name)
+    try:
+        space, missing = env.observation_space, []
+        if not (isinstance(space, gym.spaces.Box) and space.shape == (48, 48, 3) and space.dtype == "uint8"):
+            missing.append(f"48x48x3 uint8 observations (it has {type(space).__name__} {space.shape} {space.dtype})")
+        _, info = env.reset(seed=0)
+        if "goal_image" not in info:
+            missing.append("info['goal_image'] at reset")
+        *_, info = env.step(env.action_space.sample())
+        absent = [f"info[{key!r}]" for key in GOAL_STEP_KEYS if key not in info]
+        if absent:
+            missing.append(f"{', '.join(absent)} at every step")
+    finally:
+        env.close()
+    if missing:
+        raise ValueError(f"env {name!r} lacks the goal interface: {'; '.join(missing)}")
 
 
 def make_env(name: str, max_path_length: int = MAX_PATH_LENGTH, **kwargs) -> gym.Env:
