@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 import optuna
 import pytest
-import sqlalchemy
 from optuna.artifacts import FileSystemArtifactStore, download_artifact
 from optuna.trial import TrialState
 
@@ -25,44 +24,17 @@ from harness.definition import load
 from harness.objective import run_trial
 from harness.plan import StudyPlan
 from harness.prepare import prepare_tpe
-from harness.storage import STUDIES_DIR, resolve
+from harness.storage import resolve
 from rig.config import TrainConfig, make_config
 from rig.trainer import NonFiniteLossError
+from studyrun import (COMMAND, ROOT, alive, children, cli, harness_files, running_trials, snapshot, sqlite_url, start,
+                      study_of, tree, worker_pid)
 
-ROOT = Path(__file__).resolve().parents[1]
 SMOKE = make_config("smoke")
 SCALE = SMOKE.n_e / TrainConfig().n_e  # the paper's counts in smoke units
 NAMES = ["nowall-fixed-smoke", "nowall-autotune-smoke"]
 SERIES = ["epoch", "env", "n_e", "n_b", "n_theta", "neg_elbo", "kl", "recon", "image_distance", "goal_distance",
           "success", "env_steps", "grad_updates", "buffer_size", "buffer_bytes", "wall_s"]
-
-
-def cli(*args, timeout=400):
-    return subprocess.run([sys.executable, "-m", "rig_autotune", *map(str, args)], capture_output=True, text=True,
-                          timeout=timeout, cwd=ROOT)
-
-
-def study_of(url, name):
-    return optuna.load_study(study_name=name, storage=url)
-
-
-def sqlite_url(path):
-    return f"sqlite:///{path}"
-
-
-def snapshot(study):
-    return study.user_attrs, [(t.number, t.state, t.params, t.values, t.user_attrs, t.system_attrs,
-                               t.intermediate_values, t.datetime_start, t.datetime_complete)
-                              for t in study.get_trials()]
-
-
-def tree(path):
-    return {str(p.relative_to(path)): p.read_bytes() if p.is_file() else None for p in sorted(Path(path).rglob("*"))}
-
-
-def harness_files():
-    """What the harness may create in studies/: databases, their locks and artifact folders."""
-    return sorted(p.name for p in STUDIES_DIR.iterdir() if p.suffix == ".db" or "-" in p.name or p.name == "artifacts")
 
 
 @pytest.fixture(scope="module")
@@ -147,8 +119,8 @@ def test_optuna_dashboard_serves_the_studies(smoke):
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
-    server = subprocess.Popen([sys.executable, "-m", "rig_autotune", "dashboard", "--db", str(smoke["db"]), "--port",
-                               str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
+    server = subprocess.Popen([*COMMAND, "dashboard", "--db", str(smoke["db"]), "--port", str(port)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
     try:
         summaries = None
         for _ in range(120):
@@ -192,28 +164,17 @@ def test_confirm_runs_the_best_values_and_the_baselines_per_seed(smoke):
 
 def test_a_worker_killed_mid_trial_is_retried_and_the_budget_still_met(tmp_path):
     db = tmp_path / "kill.db"
-    parent = subprocess.Popen([sys.executable, "-m", "rig_autotune", "study", "--env", "nowall", "--mode", "autotune",
-                               "--profile", "smoke", "--trials", "8", "--workers", "4", "--heartbeat", "2",
-                               "--db", str(db)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                              cwd=ROOT)
-    victim = None
-    deadline = time.monotonic() + 240
-    while victim is None and time.monotonic() < deadline and parent.poll() is None:
-        time.sleep(0.1)
-        if db.exists():
-            try:
-                trials = study_of(sqlite_url(db), "nowall-autotune-smoke").get_trials(states=(TrialState.RUNNING,))
-            except (KeyError, sqlalchemy.exc.OperationalError):  # no study yet, or its schema half-made
-                continue
-            # Mid-trial: an epoch of its three is reported and at least one is to come.
-            victim = next((t for t in trials if 1 <= len(t.intermediate_values) < 3 and "worker" in t.user_attrs),
-                          None)
-    assert victim is not None, "no trial was seen running"
-    os.kill(int(victim.user_attrs["worker"].rsplit(":", 1)[1]), signal.SIGKILL)
+    parent = start("study", "--env", "nowall", "--mode", "autotune", "--profile", "smoke", "--trials", 8, "--workers", 4,
+                   "--heartbeat", 2, "--db", db)
+    # Mid-trial: an epoch of its three is reported and at least one is to come.
+    running = running_trials(db, NAMES[1], parent, epochs=range(1, SMOKE.epochs))
+    assert running, "no trial was seen running"
+    victim = running[0]
+    os.kill(worker_pid(victim), signal.SIGKILL)
     output, _ = parent.communicate(timeout=300)
     assert parent.returncode == 0, output[-3000:]
-    assert "killed by SIGKILL" in output
-    trials = study_of(sqlite_url(db), "nowall-autotune-smoke").get_trials()
+    assert "killed by SIGKILL; starting it again" in output
+    trials = study_of(sqlite_url(db), NAMES[1]).get_trials()
     assert sum(t.state == TrialState.COMPLETE for t in trials) == 8
     assert [t.number for t in trials if t.state == TrialState.FAIL] == [victim.number]
     [retry] = [t for t in trials if t.system_attrs.get("failed_trial") == victim.number]
@@ -221,35 +182,28 @@ def test_a_worker_killed_mid_trial_is_retried_and_the_budget_still_met(tmp_path)
     assert retry.params == victim.params and retry.user_attrs["seed"] == victim.user_attrs["seed"]
 
 
-def test_ctrl_c_stops_the_workers_and_a_rerun_resumes(tmp_path):
+@pytest.mark.parametrize("sent", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_a_stop_signal_stops_the_workers_and_a_rerun_resumes(tmp_path, sent):
+    """Ctrl-C, `timeout` or systemd, a closed terminal: the workers stop with the parent, their trials requeued."""
     db = tmp_path / "interrupt.db"
-    args = [sys.executable, "-m", "rig_autotune", "study", "--env", "nowall", "--mode", "fixed", "--profile", "smoke",
-            "--trials", "4", "--workers", "2", "--db", str(db)]
-    parent = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
-    running = []
-    deadline = time.monotonic() + 240
-    while not running and time.monotonic() < deadline and parent.poll() is None:
-        time.sleep(0.1)
-        if not db.exists():  # reading it earlier would create it
-            continue
-        try:
-            trials = study_of(sqlite_url(db), NAMES[0]).get_trials(states=(TrialState.RUNNING,))
-        except (KeyError, sqlalchemy.exc.OperationalError):  # no study yet, or its schema half-made
-            continue
-        running = [t for t in trials if t.intermediate_values and "worker" in t.user_attrs]
-    assert running, "no trial was seen running"
-    parent.send_signal(signal.SIGINT)  # what Ctrl-C sends to the foreground process
+    args = ["study", "--env", "nowall", "--mode", "fixed", "--profile", "smoke", "--trials", 4, "--workers", 2,
+            "--db", db]
+    parent = start(*args)
+    assert running_trials(db, NAMES[0], parent), "no trial was seen running"
+    workers = children(parent.pid)
+    parent.send_signal(sent)
     output, _ = parent.communicate(timeout=120)
-    assert parent.returncode == 130 and "interrupted" in output, output[-3000:]
+    assert parent.returncode == 128 + sent and f"interrupted by {sent.name}" in output, output[-3000:]
+    assert len(workers) == 2 and not any(alive(pid) for pid in workers)  # the parent waited for them
     trials = study_of(sqlite_url(db), NAMES[0]).get_trials()
-    for pid in {int(t.user_attrs["worker"].rsplit(":", 1)[1]) for t in trials if "worker" in t.user_attrs}:
-        assert not Path(f"/proc/{pid}").exists() or "zombie" in Path(f"/proc/{pid}/status").read_text()
     assert not [t for t in trials if t.state == TrialState.RUNNING]
     interrupted = [t for t in trials if t.state == TrialState.FAIL]
     assert interrupted and all("error" not in t.user_attrs for t in interrupted)
     requeued = {t.system_attrs["failed_trial"]: t for t in trials if t.state == TrialState.WAITING}
     assert sorted(requeued) == sorted(t.number for t in interrupted)
-    resumed = cli(*args[3:])
+    if sent != signal.SIGINT:  # resuming is the same after any of them
+        return
+    resumed = cli(*args)
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     trials = study_of(sqlite_url(db), NAMES[0]).get_trials()
     assert sum(t.state == TrialState.COMPLETE for t in trials) == 4 and len(trials) == 4 + len(interrupted)

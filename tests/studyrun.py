@@ -1,0 +1,106 @@
+"""What the harness tests share: the command line as a process, the storage as the tests read it,
+and waiting for a study's trials to reach a point."""
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import optuna
+import sqlalchemy
+from optuna.trial import TrialState
+
+from harness.storage import STUDIES_DIR
+
+ROOT = Path(__file__).resolve().parents[1]
+COMMAND = [sys.executable, "-m", "rig_autotune"]
+
+
+def cli(*args, timeout=400):
+    return subprocess.run([*COMMAND, *map(str, args)], capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+
+
+def start(*args) -> subprocess.Popen:
+    """The command in the background, its output (stdout and stderr) in one pipe."""
+    return subprocess.Popen([*COMMAND, *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            cwd=ROOT)
+
+
+def study_of(url, name):
+    return optuna.load_study(study_name=name, storage=url)
+
+
+def sqlite_url(path):
+    return f"sqlite:///{path}"
+
+
+def snapshot(study):
+    return study.user_attrs, [(t.number, t.state, t.params, t.values, t.user_attrs, t.system_attrs,
+                               t.intermediate_values, t.datetime_start, t.datetime_complete)
+                              for t in study.get_trials()]
+
+
+def tree(path):
+    return {str(p.relative_to(path)): p.read_bytes() if p.is_file() else None for p in sorted(Path(path).rglob("*"))}
+
+
+def harness_files():
+    """What the harness may create in studies/: databases, their locks and artifact folders."""
+    return sorted(p.name for p in STUDIES_DIR.iterdir() if p.suffix == ".db" or "-" in p.name or p.name == "artifacts")
+
+
+def running_trials(db, name, parent, epochs=range(1, 10**6), timeout=240):
+    """The RUNNING trials of study `name` in SQLite file `db`, once some have reported a number of epochs
+    in `epochs` (mid-trial: one reported and one to come is range(1, epochs)); [] if `parent` exits first."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and parent.poll() is None:
+        time.sleep(0.1)
+        if not db.exists():  # reading it earlier would create it
+            continue
+        try:
+            trials = study_of(sqlite_url(db), name).get_trials(states=(TrialState.RUNNING,))
+        except (KeyError, sqlalchemy.exc.OperationalError):  # no study yet, or its schema half-made
+            continue
+        found = [t for t in trials if len(t.intermediate_values) in epochs and "worker" in t.user_attrs]
+        if found:
+            return found
+    return []
+
+
+def worker_pid(trial) -> int:
+    return int(trial.user_attrs["worker"].rsplit(":", 1)[1])
+
+
+def children(pid: int) -> list[int]:
+    """The processes whose parent is `pid`."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:  # gone meanwhile
+            continue
+        if int(fields[1]) == pid:
+            found.append(int(stat.parent.name))
+    return found
+
+
+def alive(pid: int) -> bool:
+    """Whether the process runs (a zombie, dead and not yet reaped, does not)."""
+    try:
+        return "zombie" not in Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+
+
+def wait_until_gone(pids, timeout=60) -> float:
+    """Seconds until none of `pids` runs; fails after `timeout`."""
+    start = time.monotonic()
+    while any(alive(pid) for pid in pids):
+        assert time.monotonic() - start < timeout, f"still running: {[pid for pid in pids if alive(pid)]}"
+        time.sleep(0.1)
+    return time.monotonic() - start
+
+
+def storage_env(url) -> dict:
+    return {**os.environ, "RIG_AUTOTUNE_STORAGE": url}
