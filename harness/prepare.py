@@ -33,6 +33,7 @@ def prepare_tpe(target: StorageTarget, definition: StudyDefinition, modes: list[
             elif stored[name].budget != budget:  # --trials extends (or ends) a study
                 load_study(storage, name).set_user_attr(PLAN_ATTR, dataclasses.replace(stored[name],
                                                                                        budget=budget).to_attr())
+            target.record_artifacts(load_study(storage, name))
     return list(plans)
 
 
@@ -62,6 +63,7 @@ def prepare_confirm(target: StorageTarget, definition: StudyDefinition, profile:
             study.set_user_attr(PLAN_ATTR, plan.to_attr())
         else:
             study = load_study(storage, name)
+        target.record_artifacts(study)
         present = {(t.user_attrs["method"], t.user_attrs["seed"]): t for t in study.get_trials(deepcopy=False)
                    if _counts_as_planned(t)}
         for run in runs:

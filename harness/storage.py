@@ -6,7 +6,6 @@ Every check here runs before anything is created, so bad input leaves what is st
 
 from __future__ import annotations
 
-import errno
 import fcntl
 import hashlib
 import sqlite3
@@ -35,6 +34,8 @@ MAX_RETRIES = 3
 """a trial whose worker died is retried this often, then given up (and TPE samples a new one)"""
 LOCK_TIMEOUT_S = 300
 """how long a worker waits for the claim lock, held for milliseconds, before it gives up with an error"""
+ARTIFACTS_ATTR = "artifacts"
+"""the study user attribute naming the artifact folder of its trials (absolute), for the reports"""
 STORAGE_VAR = "RIG_AUTOTUNE_STORAGE"
 """the environment variable that hands the storage URL (and its password) to workers instead of argv"""
 _SQLITE_HEADER = b"SQLite format 3\x00"
@@ -67,7 +68,7 @@ class StorageTarget:
     @property
     def shown(self) -> str:
         """The URL with any password hidden, for messages."""
-        return sqlalchemy.engine.make_url(self.url).render_as_string(hide_password=True)
+        return shown_url(self.url)
 
     def open(self, heartbeat_s: int | None = None, grace_period_s: int | None = None) -> RDBStorage:
         """The Optuna storage; with a heartbeat for a worker, whose dead trials are then failed and retried."""
@@ -108,18 +109,13 @@ class StorageTarget:
         return FileSystemArtifactStore(str(self.artifacts))
 
     def check_artifacts(self) -> None:
-        """ValueError with one line unless the artifact folder can be written (or created); creates nothing."""
-        folder = self.artifacts
-        while not folder.exists() and folder != folder.parent:
-            folder = folder.parent
-        try:
-            if not folder.is_dir():
-                raise NotADirectoryError(errno.ENOTDIR, "not a directory")
-            with tempfile.TemporaryFile(dir=folder):  # a probe: a read-only or full disk fails here, root or not
-                pass
-        except OSError as error:
-            raise ValueError(f"cannot write the artifact folder {str(self.artifacts)!r}: "
-                             f"{str(folder)!r} {error.strerror or error}") from None
+        check_writable(self.artifacts, "the artifact folder")
+
+    def record_artifacts(self, study: optuna.Study) -> None:
+        """Stores the artifact folder with the study, so that a report finds it from the study alone."""
+        folder = str(self.artifacts.resolve())
+        if study.user_attrs.get(ARTIFACTS_ATTR) != folder:
+            study.set_user_attr(ARTIFACTS_ATTR, folder)
 
     def lock(self) -> ClaimLock:
         return ClaimLock(self)
@@ -240,6 +236,28 @@ def _check_connects(url: sqlalchemy.engine.URL) -> None:
 def _first_line(error: BaseException) -> str:
     lines = [line.strip() for line in str(error).splitlines() if line.strip()]
     return lines[0] if lines else type(error).__name__
+
+
+def shown_url(url: str) -> str:
+    """`url` with any password hidden, for messages."""
+    try:
+        return sqlalchemy.engine.make_url(url).render_as_string(hide_password=True)
+    except sqlalchemy.exc.ArgumentError:
+        return "the storage URL given"
+
+
+def check_writable(folder: Path, what: str) -> None:
+    """ValueError with one line unless `folder` can be written, or created; creates nothing."""
+    existing = Path(folder)
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ValueError(f"cannot write {what} {str(folder)!r}: {str(existing)!r} is not a folder")
+    try:
+        with tempfile.TemporaryFile(dir=existing):  # a probe: a read-only or full disk fails here, root or not
+            pass
+    except OSError as error:
+        raise ValueError(f"cannot write {what} {str(folder)!r}: {str(existing)!r}: {error.strerror or error}") from None
 
 
 def trials_with_heartbeat(storage: RDBStorage, trial_ids: list[int]) -> set[int]:

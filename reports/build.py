@@ -6,7 +6,7 @@ becomes a note in REPORT.md saying what is missing and which command makes it.
 
 from __future__ import annotations
 
-import argparse
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -18,7 +18,8 @@ import matplotlib.pyplot as plt
 import optuna
 
 from harness.definition import LIMITED_BASELINES, count_scale
-from harness.storage import STUDIES_DIR
+from harness.args import OneLineParser, fail
+from harness.storage import STORAGE_VAR, STUDIES_DIR, check_writable
 from reports.catalog import Catalog, open_catalog
 from reports.draw import draw_bands, draw_coverage, draw_history, draw_importances
 from reports.gather import (BandFigure, CoverageFigure, MissingData, SelectedTable, Source, TotalsTable, coverage_envs,
@@ -30,6 +31,8 @@ from rig.envs import CURRICULA
 
 REPORTS_DIR = Path(__file__).parent
 FORMATS = ("png", "pdf")
+WRITTEN = ".written-by-report"
+"""in figures/: the files the last report wrote there, the only ones the next one deletes"""
 
 
 @dataclass(frozen=True)
@@ -294,30 +297,36 @@ SECTIONS: tuple[Callable[[Catalog, str, Path], list[Section]], ...] = (
 """in the paper's order: E1, E2, E3, E4, then Optuna's plots"""
 
 
-def build(dbs: list[str], profile: str, out: Path) -> list[Section]:
-    """Writes out/figures/* and out/REPORT.md; the sections written."""
+def build(dbs: list[str], profile: str, out: Path, urls: list[str] = ()) -> list[Section]:
+    """Writes out/figures/* and out/REPORT.md from SQLite files `dbs` and storage URLs `urls`; the
+    sections written. ValueError, with nothing written, if `out` cannot be written or no DB given can be read."""
+    check_writable(out, "--out")
+    catalog = open_catalog(dbs, urls)
+    if (dbs or urls) and not catalog.read:
+        raise ValueError(f"no DB could be read: {catalog.problems[0]}".replace("`", ""))
     figures = out / "figures"
     figures.mkdir(parents=True, exist_ok=True)
-    for fmt in FORMATS:  # a figure not drawn this time must not linger from an earlier run
-        for old in figures.glob(f"*.{fmt}"):
-            old.unlink()
-    catalog = open_catalog(dbs)
+    written = figures / WRITTEN
+    # A figure not drawn this time must not linger from an earlier run; anything else there is the user's.
+    for name in written.read_text().split() if written.exists() else []:
+        (figures / name).unlink(missing_ok=True)
     sections = [s for make in SECTIONS for s in make(catalog, profile, out)]
-    (out / "REPORT.md").write_text(_header(catalog, dbs, profile) + "".join(
+    (out / "REPORT.md").write_text(_header(catalog, bool(dbs or urls), profile) + "".join(
         f"\n## {s.title}\n\n{s.text}\n" for s in sections))
+    written.write_text("".join(f"{Path(f).name}\n" for s in sections for f in s.files))
     return sections
 
 
-def _header(catalog: Catalog, dbs: list[str], profile: str) -> str:
+def _header(catalog: Catalog, given: bool, profile: str) -> str:
     stamp = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     lines = ["# rig-autotune: report", "",
              f"Written by `python -m reports` (`make report`) on {stamp}, at profile **{profile}**, from the "
              f"study DBs below and nothing else. Curves are the mean ± one standard deviation over runs (ddof 0); "
              f"epochs count from 0; N_e, N_b, N_θ in figures are the profile's (× {count_scale(profile):.3g} of the "
              f"paper's), in tables of Optuna's choices the paper's.", ""]
-    if not dbs:
+    if not given:
         lines.append("**No study DB was given or found** (studies/*.db): every figure below is a note.")
-    for db in dbs:
+    for db in catalog.read:
         names = [s.name for s in catalog.studies if s.db == db]
         lines.append(f"- `{db}`: {', '.join(f'`{n}`' for n in names) or 'no studies'}")
     lines += [f"- **Problem:** {p}" for p in catalog.problems]
@@ -329,18 +338,25 @@ def _header(catalog: Catalog, dbs: list[str], profile: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m reports", description=__doc__.splitlines()[0])
-    parser.add_argument("--db", nargs="*", help="study DBs (SQLite files; default: studies/*.db)")
+    parser = OneLineParser(prog="python -m reports", description=__doc__.splitlines()[0])
+    parser.add_argument("--db", nargs="*", help="study DBs (SQLite files; default: studies/*.db unless --storage)")
+    parser.add_argument("--storage", nargs="*", default=[os.environ[STORAGE_VAR]] if os.environ.get(STORAGE_VAR) else None,
+                        help=f"storage URLs, e.g. postgresql://user:pw@host/db (default: the environment variable "
+                             f"{STORAGE_VAR} if set)")
     parser.add_argument("--profile", choices=tuple(PROFILES), default="quick",
                         help="the profile whose studies are reported (default: quick)")
     parser.add_argument("--out", type=Path, default=REPORTS_DIR, help="writes OUT/REPORT.md and OUT/figures/")
     args = parser.parse_args(argv)
     here = Path.cwd()
-    dbs = args.db if args.db is not None else sorted(  # shown relative to where make runs
+    urls = args.storage or []
+    dbs = args.db if args.db is not None or urls else sorted(  # shown relative to where make runs
         str(p.relative_to(here) if p.is_relative_to(here) else p) for p in STUDIES_DIR.glob("*.db"))
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     start = time.perf_counter()
-    sections = build(dbs, args.profile, args.out)
+    try:
+        sections = build(dbs or [], args.profile, args.out, urls)
+    except ValueError as error:
+        fail(str(error), prog=parser.prog)
     drawn = sum(len(s.files) for s in sections)
     notes = sum("**Not drawn:**" in s.text for s in sections)
     print(f"wrote {args.out / 'REPORT.md'} and {drawn} figure files ({notes} sections are notes) "

@@ -1,7 +1,7 @@
 """The study DBs a report reads: the studies in them, and the COMPLETE runs of a study.
 
-Nothing here writes: a DB is opened through the harness's validated storage (harness.storage.resolve)
-and its artifact store is read where it lies.
+Nothing here writes: a DB (a SQLite file or any storage URL) is opened through the harness's validated
+storage (harness.storage.resolve), and a study's artifact store is read where the study says it lies.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from optuna.trial import TrialState
 
 from experiments.elbo_diversity import STUDY_ATTR as ELBO_ATTR
 from harness.plan import PLAN_ATTR
-from harness.storage import resolve
+from harness.storage import ARTIFACTS_ATTR, resolve, shown_url
 
 
 @dataclass(frozen=True)
@@ -28,12 +28,15 @@ class StudyRef:
     """One study of one DB."""
 
     name: str
+    """the study's name"""
     db: str
-    """the DB file, as given on the command line"""
+    """the DB file as given on the command line, or the storage URL with its password hidden"""
     storage: RDBStorage = field(repr=False, compare=False)
+    """the open storage"""
     artifacts: Path = field(repr=False, compare=False)
-    """the folder of the DB's artifact store (it may not exist)"""
+    """the folder of the study's artifact store, as stored with it, else next to the DB (it may not exist)"""
     user_attrs: Mapping = field(repr=False, compare=False)
+    """the study's user attributes"""
 
     @property
     def plan(self) -> Mapping | None:
@@ -73,9 +76,14 @@ class Run:
 
 @dataclass(frozen=True)
 class Catalog:
+    """The studies of the DBs that could be read."""
+
     studies: tuple[StudyRef, ...]
+    """every study, once"""
     problems: tuple[str, ...]
     """DBs that could not be read, and study names found in more than one DB"""
+    read: tuple[str, ...] = ()
+    """the DBs that could be read"""
 
     def find(self, name: str) -> StudyRef | None:
         return next((s for s in self.studies if s.name == name), None)
@@ -88,23 +96,28 @@ class Catalog:
         return tuple(sorted({s.profile for s in self.studies if s.profile}))
 
 
-def open_catalog(dbs: Sequence[str]) -> Catalog:
+def open_catalog(dbs: Sequence[str], urls: Sequence[str] = ()) -> Catalog:
+    """The studies of SQLite files `dbs` and storage URLs `urls`."""
     studies: list[StudyRef] = []
     problems: list[str] = []
-    for db in dbs:
+    read: list[str] = []
+    for db, url in [(db, None) for db in dbs] + [(None, url) for url in urls]:
+        shown = db or shown_url(url)
         try:
-            target = resolve(None, db, None, None, must_exist=True)
+            target = resolve(None, db, url, None, must_exist=True)
             storage = target.open()
             summaries = optuna.get_all_study_summaries(storage, include_best_trial=False)
         except ValueError as error:
-            problems.append(f"`{db}` was not read: {error}")
+            problems.append(f"`{shown}` was not read: {error}")
             continue
+        read.append(shown)
         for summary in summaries:
             if any(s.name == summary.study_name for s in studies):
-                problems.append(f"study `{summary.study_name}` is in more than one DB; `{db}`'s copy was left out")
+                problems.append(f"study `{summary.study_name}` is in more than one DB; `{shown}`'s copy was left out")
                 continue
-            studies.append(StudyRef(summary.study_name, db, storage, target.artifacts, summary.user_attrs))
-    return Catalog(tuple(studies), tuple(problems))
+            artifacts = Path(summary.user_attrs.get(ARTIFACTS_ATTR, target.artifacts))
+            studies.append(StudyRef(summary.study_name, shown, storage, artifacts, summary.user_attrs))
+    return Catalog(tuple(studies), tuple(problems), tuple(read))
 
 
 def complete_runs(ref: StudyRef) -> tuple[Run, ...]:

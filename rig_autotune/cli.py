@@ -12,19 +12,9 @@ import os
 import sys
 from pathlib import Path
 
+from harness.args import OneLineParser, fail, port, positive
 from harness.storage import STORAGE_VAR
 from rig.config import PROFILES, describe, make_config
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, not argparse's usage block
-        print(f"{self.prog}: error: {message} (see --help)", file=sys.stderr)
-        sys.exit(2)
-
-
-def fail(message: str, code: int = 2):
-    print(f"rig-autotune: error: {message}", file=sys.stderr)
-    sys.exit(code)
 
 
 def _add_train(subparsers) -> None:
@@ -106,23 +96,6 @@ class _Progress:
         self.bar.close()
 
 
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
-
-
-def _port(text: str) -> int:
-    value = _positive(text)
-    if value > 65535:
-        raise argparse.ArgumentTypeError(f"must be a TCP port, 1 to 65535, got {value}")
-    return value
-
-
 def _add_storage_args(p, default: str) -> None:
     p.add_argument("--db", help=f"SQLite database file (default: {default})")
     p.add_argument("--storage", default=os.environ.get(STORAGE_VAR) or None,
@@ -134,8 +107,8 @@ def _add_storage_args(p, default: str) -> None:
 
 
 def _add_worker_args(p) -> None:
-    p.add_argument("--workers", type=_positive, default=4, help="worker processes (default 4)")
-    p.add_argument("--threads", type=_positive,
+    p.add_argument("--workers", type=positive, default=4, help="worker processes (default 4)")
+    p.add_argument("--threads", type=positive,
                    help="threads per worker (default: cores // workers, at least 1)")
 
 
@@ -148,8 +121,8 @@ def _add_study(subparsers) -> None:
     p.add_argument("--mode", choices=("both", "fixed", "autotune"), default="both",
                    help="which studies: fixed (N_e, N_b, N_theta), autotune (xi), or both (default)")
     p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
-    p.add_argument("--trials", type=_positive, help="COMPLETE trials per study (default: the definition's, 40)")
-    p.add_argument("--heartbeat", type=_positive, default=30,
+    p.add_argument("--trials", type=positive, help="COMPLETE trials per study (default: the definition's, 40)")
+    p.add_argument("--heartbeat", type=positive, default=30,
                    help="seconds between a running trial's heartbeats, for new studies; a trial silent for 3x "
                         "as long is failed and retried (default 30)")
     _add_worker_args(p)
@@ -177,8 +150,8 @@ def _add_confirm(subparsers) -> None:
                     "curricula of E4: nav-curriculum, robot-curriculum) runs those instead, with no TPE study.")
     p.add_argument("--env", default="nowall", help="an env with a definition in studies/ (default: nowall)")
     p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
-    p.add_argument("--seeds", type=_positive, help="runs per method (default: the definition's, 10)")
-    p.add_argument("--heartbeat", type=_positive, default=30, help="as for study (default 30)")
+    p.add_argument("--seeds", type=positive, help="runs per method (default: the definition's, 10)")
+    p.add_argument("--heartbeat", type=positive, default=30, help="as for study (default 30)")
     _add_worker_args(p)
     _add_storage_args(p, "studies/ENV.db")
     p.set_defaults(run=_confirm)
@@ -188,7 +161,7 @@ def _add_dashboard(subparsers) -> None:
     p = subparsers.add_parser("dashboard", help="optuna-dashboard on a storage, bound to 127.0.0.1",
                               description="Serve optuna-dashboard on the storage at http://127.0.0.1:PORT.")
     p.add_argument("--env", default="nowall", help="whose default database to show (default: nowall)")
-    p.add_argument("--port", type=_port, default=8080, help="(default 8080)")
+    p.add_argument("--port", type=port, default=8080, help="(default 8080)")
     _add_storage_args(p, "studies/ENV.db")
     p.set_defaults(run=_dashboard)
 
@@ -273,8 +246,8 @@ SUBCOMMANDS = (_add_train, _add_study, _add_worker, _add_confirm, _add_dashboard
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="rig-autotune", description=__doc__.splitlines()[0])
-    subparsers = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser = OneLineParser(prog="rig-autotune", description=__doc__.splitlines()[0])
+    subparsers = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     for add in SUBCOMMANDS:
         add(subparsers)
     return parser

@@ -1,0 +1,36 @@
+"""What every command of the project (rig-autotune, python -m reports, python -m experiments...) shares
+on its command line: bad input is one line on stderr and exit code 2, before anything is written."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+class OneLineParser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, not argparse's usage block
+        fail(f"{message} (see --help)", prog=self.prog)
+
+
+def fail(message: str, code: int = 2, prog: str = "rig-autotune"):
+    print(f"{prog}: error: {message}", file=sys.stderr)
+    sys.exit(code)
+
+
+def positive(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def port(text: str) -> int:
+    """An argparse type: a TCP port."""
+    value = positive(text)
+    if value > 65535:
+        raise argparse.ArgumentTypeError(f"must be a TCP port, 1 to 65535, got {value}")
+    return value

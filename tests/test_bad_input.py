@@ -1,0 +1,45 @@
+"""Bad input to every command (issue 9): one line on stderr, exit code 2, nothing written or changed."""
+
+import subprocess
+import sys
+
+import pytest
+
+from studyrun import ROOT, harness_files, tree
+
+RIG = ["-m", "rig_autotune"]
+REPORT = ["-m", "reports"]
+E1 = ["-m", "experiments.elbo_diversity"]
+
+
+def _file(path):
+    path.write_text("just some notes\n")
+
+
+@pytest.mark.parametrize("command, args, prepare, message", [
+    (RIG, ["train", "--seed", "-1", "--out", "{tmp}/run"], None, "seed must be >= 0, got -1"),
+    (RIG, ["train", "--xi", "inf", "--out", "{tmp}/run"], None, "xi must be finite and > 0, got inf"),
+    (RIG, ["train", "--env", "CartPole-v1", "--out", "{tmp}/run"], None,
+     "env 'CartPole-v1' lacks the goal interface: 48x48x3 uint8 observations (it has Box (4,) float32); "
+     "info['goal_image'] at reset; info['goal_distance'], info['success'], info['position'], "
+     "info['goal_position'] at every step"),
+    (RIG, ["dashboard", "--port", "70000", "--db", "{tmp}/a.db"], None, "must be a TCP port, 1 to 65535, got 70000"),
+    (RIG, ["study", "--artifacts", "{tmp}/file", "--db", "{tmp}/a.db"], _file, "cannot write the artifact folder"),
+    (RIG, ["worker", "--study", "x", "--artifacts", "{tmp}/file/sub", "--db", "{tmp}/file"], _file,
+     "is not a SQLite database"),
+    (REPORT, ["--out", "{tmp}/file", "--db", "{tmp}/absent.db"], _file, "cannot write --out"),
+    (REPORT, ["--out", "{tmp}/out", "--db", "{tmp}/absent.db", "{tmp}/file"], _file, "no DB could be read"),
+    (E1, ["--db", "{tmp}/file", "--profile", "smoke"], _file, "is not a SQLite database"),
+    (E1, ["--dataset", "fashion-mnist", "--data-root", "{tmp}", "--db", "{tmp}/e1.db", "--part", "classes"], None,
+     "--dataset fashion-mnist: no torchvision files of it"),
+    (E1, ["--threads", "-5", "--db", "{tmp}/e1.db"], None, "argument --threads: must be >= 1, got -5"),
+])
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, command, args, prepare, message):
+    if prepare is not None:
+        prepare(tmp_path / "file")
+    before, studies_before = tree(tmp_path), harness_files()
+    result = subprocess.run([sys.executable, *command, *[a.format(tmp=tmp_path) for a in args]], capture_output=True,
+                            text=True, timeout=120, cwd=ROOT)
+    assert result.returncode == 2
+    assert message in result.stderr and len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert tree(tmp_path) == before and harness_files() == studies_before
