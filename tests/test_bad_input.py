@@ -1,5 +1,6 @@
 """Bad input to every command (issue 9): one line on stderr, exit code 2, nothing written or changed."""
 
+import os
 import subprocess
 import sys
 
@@ -43,3 +44,21 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, command, args
     assert result.returncode == 2
     assert message in result.stderr and len(result.stderr.strip().splitlines()) == 1, result.stderr
     assert tree(tmp_path) == before and harness_files() == studies_before
+
+
+def make_dry_run(*args, env=None):
+    result = subprocess.run(["make", "-n", *args], capture_output=True, text=True, timeout=60, cwd=ROOT,
+                            env={**os.environ, **(env or {})})
+    assert result.returncode == 0, result.stderr
+    return result.stdout
+
+
+def test_make_takes_its_variables_from_the_command_line_only():
+    # POSIX shells export ENV, the path of a startup file; it is not the env to train on.
+    assert "--env 'nowall'" in make_dry_run("train", env={"ENV": "/root/.kshrc", "PROFILE": "paper"})
+    assert "--env 'push' --profile 'smoke'" in make_dry_run("train", "ENV=push", "PROFILE=smoke")
+
+
+def test_make_shows_no_storage_password():
+    shown = make_dry_run("study", "STORAGE=postgresql://rig:secret@127.0.0.1/rig")
+    assert "rig-autotune study" in shown and "secret" not in shown

@@ -26,9 +26,10 @@ from harness.plan import StudyPlan
 from harness.prepare import prepare_tpe
 from harness.storage import resolve
 from rig.config import TrainConfig, make_config
+from reports.catalog import load_trajectories, open_catalog
 from rig.trainer import NonFiniteLossError
 from studyrun import (COMMAND, ROOT, alive, children, cli, harness_files, running_trials, snapshot, sqlite_url, start,
-                      study_of, tree, worker_pid)
+                      storage_env, study_of, tree, worker_pid)
 
 SMOKE = make_config("smoke")
 SCALE = SMOKE.n_e / TrainConfig().n_e  # the paper's counts in smoke units
@@ -191,6 +192,9 @@ def test_a_stop_signal_stops_the_workers_and_a_rerun_resumes(tmp_path, sent):
     parent = start(*args)
     assert running_trials(db, NAMES[0], parent), "no trial was seen running"
     workers = children(parent.pid)
+    for pid in workers:  # the storage URL, which may hold a password, is in their environment only
+        assert "sqlite://" not in Path(f"/proc/{pid}/cmdline").read_text()
+        assert f"RIG_AUTOTUNE_STORAGE=sqlite:///{db}" in Path(f"/proc/{pid}/environ").read_text().split("\0")
     parent.send_signal(sent)
     output, _ = parent.communicate(timeout=120)
     assert parent.returncode == 128 + sent and f"interrupted by {sent.name}" in output, output[-3000:]
@@ -249,6 +253,15 @@ def test_the_smoke_study_on_postgresql(postgres_url, tmp_path):
         assert {"method", "mode", "seed", "config", "series", "cost", "trajectories_artifact"} <= set(t.user_attrs)
         assert len(t.intermediate_values) == SMOKE.epochs
         assert (tmp_path / "artifacts" / t.user_attrs["trajectories_artifact"]).is_file()
+    # The report reads it from the URL alone, the artifact folder named by the study.
+    catalog = open_catalog([], [postgres_url])
+    [ref] = catalog.studies
+    assert catalog.read == (postgres_url,) and ref.artifacts == tmp_path / "artifacts"
+    assert load_trajectories(ref, trials[0].user_attrs["trajectories_artifact"])["positions"].shape[0] == SMOKE.epochs
+    report = subprocess.run([sys.executable, "-m", "reports", "--profile", "smoke", "--out", tmp_path / "report"],
+                            capture_output=True, text=True, cwd=ROOT, env=storage_env(postgres_url), timeout=300)
+    assert report.returncode == 0, report.stderr[-2000:]
+    assert f"`{postgres_url}`: `{NAMES[0]}`" in (tmp_path / "report" / "REPORT.md").read_text()
 
 
 def _not_sqlite(path):

@@ -279,10 +279,12 @@ def test_missing_data_leaves_notes(dbs, tmp_path):
     notes = [s for s in sections if not s.files and "Totals" not in s.title and "Optuna-selected" not in s.title]
     assert notes and all("**Not drawn:**" in s.text and "rig-autotune" in s.text for s in notes)
     # another profile than the DBs hold: every section a note, and the header says what is there
+    (tmp_path / "figures" / "mine.png").write_bytes(b"the user's")
     sections = build([str(dbs["e1"])], "quick", tmp_path)
     assert all(not s.files and "**Not drawn:**" in s.text for s in sections)
     assert "profile(s) smoke" in (tmp_path / "REPORT.md").read_text()
-    assert not list((tmp_path / "figures").iterdir())  # the earlier run's figures are gone with it
+    # the earlier run's figures are gone with it, and only they
+    assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == [".written-by-report", "mine.png"]
 
 
 # --- E1 ------------------------------------------------------------------------------------------
@@ -309,3 +311,11 @@ def test_e1_rerun_adds_nothing_and_other_settings_are_refused(dbs, monkeypatch):
     monkeypatch.setitem(e1.PROFILES, PROFILE, dataclasses.replace(e1.PROFILES[PROFILE], stage_epochs=2))
     with pytest.raises(ValueError, match="other settings \\(stage_epochs\\)"):
         e1.run_classes_study(url, dataset, PROFILE, log=lambda _: None)
+
+
+def test_e1_runs_in_parallel_processes_give_the_serial_results(dbs, tmp_path):
+    url = f"sqlite:///{tmp_path / 'parallel.db'}"
+    for name in e1.run_robot_studies(url, PROFILE, log=lambda _: None, jobs=2):
+        serial, parallel = (sorted(((t.params, t.user_attrs["seed"], t.user_attrs["series"]) for t in trials(db, name)), key=str)
+                            for db in (dbs["e1"], tmp_path / "parallel.db"))
+        assert parallel == serial
