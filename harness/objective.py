@@ -6,7 +6,8 @@ short window still measures where training ended rather than how fast it got the
 
 Each trial records (user attributes): method, mode, seed, config (the resolved TrainConfig), worker
 (host:pid), series (a list per epochs.csv column, one entry per epoch), cost (totals), and after an
-exception its error (recorded by the worker, whatever raised it); as intermediate values the image distance of every epoch; as an artifact the
+exception its error (the worker records it, whatever raised); as intermediate values the image distance
+of every epoch; as an artifact the
 evaluation trajectories (`trajectories.npz`, id in the user attribute trajectories_artifact).
 """
 

@@ -96,7 +96,7 @@ class StorageTarget:
             except (sqlalchemy.exc.OperationalError, sqlalchemy.exc.IntegrityError) as error:
                 # Processes creating a new DB's schema at once (workers, a dashboard, a report): the
                 # losers' CREATE TABLE or version row fails, and soon the schema they wanted exists.
-                message = str(error).lower()  # SQLite says "UNIQUE constraint failed", PostgreSQL "duplicate key ... unique"
+                message = str(error).lower()  # SQLite: "UNIQUE constraint failed"; PostgreSQL: "... unique ..."
                 if attempt + 1 < CREATE_ATTEMPTS and ("already exists" in message or "unique" in message):
                     time.sleep(0.2 * (attempt + 1))
                     continue

@@ -7,6 +7,7 @@ becomes a note in REPORT.md saying what is missing and which command makes it.
 from __future__ import annotations
 
 import os
+import re
 import sys
 import time
 from dataclasses import dataclass
@@ -31,8 +32,6 @@ from rig.envs import CURRICULA
 
 REPORTS_DIR = Path(__file__).parent
 FORMATS = ("png", "pdf")
-WRITTEN = ".written-by-report"
-"""in figures/: the files the last report wrote there, the only ones the next one deletes"""
 
 
 @dataclass(frozen=True)
@@ -304,16 +303,16 @@ def build(dbs: list[str], profile: str, out: Path, urls: list[str] = ()) -> list
     catalog = open_catalog(dbs, urls)
     if (dbs or urls) and not catalog.read:
         raise ValueError(f"no DB could be read: {catalog.problems[0]}".replace("`", ""))
-    figures = out / "figures"
-    figures.mkdir(parents=True, exist_ok=True)
-    written = figures / WRITTEN
-    # A figure not drawn this time must not linger from an earlier run; anything else there is the user's.
-    for name in written.read_text().split() if written.exists() else []:
-        (figures / name).unlink(missing_ok=True)
+    (out / "figures").mkdir(parents=True, exist_ok=True)
+    # A figure not drawn this time must not linger from an earlier run. The earlier REPORT.md links
+    # every file that run wrote; anything else in figures/ is the user's.
+    report_md = out / "REPORT.md"
+    for link in re.findall(rf"\]\((figures/[^)/]+\.(?:{'|'.join(FORMATS)}))\)", report_md.read_text()) \
+            if report_md.exists() else []:
+        (out / link).unlink(missing_ok=True)
     sections = [s for make in SECTIONS for s in make(catalog, profile, out)]
-    (out / "REPORT.md").write_text(_header(catalog, bool(dbs or urls), profile) + "".join(
+    report_md.write_text(_header(catalog, bool(dbs or urls), profile) + "".join(
         f"\n## {s.title}\n\n{s.text}\n" for s in sections))
-    written.write_text("".join(f"{Path(f).name}\n" for s in sections for f in s.files))
     return sections
 
 
@@ -340,7 +339,7 @@ def _header(catalog: Catalog, given: bool, profile: str) -> str:
 def main(argv: list[str] | None = None) -> None:
     parser = OneLineParser(prog="python -m reports", description=__doc__.splitlines()[0])
     parser.add_argument("--db", nargs="*", help="study DBs (SQLite files; default: studies/*.db unless --storage)")
-    parser.add_argument("--storage", nargs="*", default=[os.environ[STORAGE_VAR]] if os.environ.get(STORAGE_VAR) else None,
+    parser.add_argument("--storage", nargs="*", default=[url for url in [os.environ.get(STORAGE_VAR)] if url],
                         help=f"storage URLs, e.g. postgresql://user:pw@host/db (default: the environment variable "
                              f"{STORAGE_VAR} if set)")
     parser.add_argument("--profile", choices=tuple(PROFILES), default="quick",

@@ -284,7 +284,7 @@ def test_missing_data_leaves_notes(dbs, tmp_path):
     assert all(not s.files and "**Not drawn:**" in s.text for s in sections)
     assert "profile(s) smoke" in (tmp_path / "REPORT.md").read_text()
     # the earlier run's figures are gone with it, and only they
-    assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == [".written-by-report", "mine.png"]
+    assert [p.name for p in (tmp_path / "figures").iterdir()] == ["mine.png"]
 
 
 # --- E1 ------------------------------------------------------------------------------------------
@@ -316,6 +316,6 @@ def test_e1_rerun_adds_nothing_and_other_settings_are_refused(dbs, monkeypatch):
 def test_e1_runs_in_parallel_processes_give_the_serial_results(dbs, tmp_path):
     url = f"sqlite:///{tmp_path / 'parallel.db'}"
     for name in e1.run_robot_studies(url, PROFILE, log=lambda _: None, jobs=2):
-        serial, parallel = (sorted(((t.params, t.user_attrs["seed"], t.user_attrs["series"]) for t in trials(db, name)), key=str)
-                            for db in (dbs["e1"], tmp_path / "parallel.db"))
+        serial, parallel = (sorted(((t.params, t.user_attrs["seed"], t.user_attrs["series"]) for t in trials(db, name)),
+                                   key=str) for db in (dbs["e1"], tmp_path / "parallel.db"))
         assert parallel == serial
