@@ -9,6 +9,7 @@ from __future__ import annotations
 import fcntl
 import hashlib
 import sqlite3
+import tempfile
 import time
 import warnings
 from contextlib import contextmanager, nullcontext
@@ -20,6 +21,7 @@ import optuna
 import sqlalchemy
 from optuna.artifacts import FileSystemArtifactStore
 from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
+from optuna.storages._rdb.models import BaseModel as _OptunaTables
 
 import studies
 
@@ -30,7 +32,14 @@ CREATE_ATTEMPTS = 5
 """tries at opening a storage whose schema another process is creating at the same moment"""
 MAX_RETRIES = 3
 """a trial whose worker died is retried this often, then given up (and TPE samples a new one)"""
+LOCK_TIMEOUT_S = 300
+"""how long a worker waits for the claim lock, held for milliseconds, before it gives up with an error"""
+ARTIFACTS_ATTR = "artifacts"
+"""the study user attribute naming the artifact folder of its trials (absolute), for the reports"""
+STORAGE_VAR = "RIG_AUTOTUNE_STORAGE"
+"""the environment variable that hands the storage URL (and its password) to workers instead of argv"""
 _SQLITE_HEADER = b"SQLite format 3\x00"
+_OPTUNA_TABLES = frozenset(_OptunaTables.metadata.tables) | {"alembic_version"}
 _LOCK_KEY = int.from_bytes(hashlib.sha256(b"rig-autotune claim").digest()[:8], "big", signed=True)
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)  # the progress lines and the workers' lines say it once
@@ -59,7 +68,7 @@ class StorageTarget:
     @property
     def shown(self) -> str:
         """The URL with any password hidden, for messages."""
-        return sqlalchemy.engine.make_url(self.url).render_as_string(hide_password=True)
+        return shown_url(self.url)
 
     def open(self, heartbeat_s: int | None = None, grace_period_s: int | None = None) -> RDBStorage:
         """The Optuna storage; with a heartbeat for a worker, whose dead trials are then failed and retried."""
@@ -87,7 +96,8 @@ class StorageTarget:
             except (sqlalchemy.exc.OperationalError, sqlalchemy.exc.IntegrityError) as error:
                 # Processes creating a new DB's schema at once (workers, a dashboard, a report): the
                 # losers' CREATE TABLE or version row fails, and soon the schema they wanted exists.
-                if attempt + 1 < CREATE_ATTEMPTS and ("already exists" in str(error) or "UNIQUE" in str(error)):
+                message = str(error).lower()  # SQLite: "UNIQUE constraint failed"; PostgreSQL: "... unique ..."
+                if attempt + 1 < CREATE_ATTEMPTS and ("already exists" in message or "unique" in message):
                     time.sleep(0.2 * (attempt + 1))
                     continue
                 raise ValueError(f"cannot open storage {self.shown}: {_first_line(error)}") from None
@@ -97,6 +107,15 @@ class StorageTarget:
     def artifact_store(self) -> FileSystemArtifactStore:
         self.artifacts.mkdir(parents=True, exist_ok=True)
         return FileSystemArtifactStore(str(self.artifacts))
+
+    def check_artifacts(self) -> None:
+        check_writable(self.artifacts, "the artifact folder")
+
+    def record_artifacts(self, study: optuna.Study) -> None:
+        """Stores the artifact folder with the study, so that a report finds it from the study alone."""
+        folder = str(self.artifacts.resolve())
+        if study.user_attrs.get(ARTIFACTS_ATTR) != folder:
+            study.set_user_attr(ARTIFACTS_ATTR, folder)
 
     def lock(self) -> ClaimLock:
         return ClaimLock(self)
@@ -114,13 +133,29 @@ class ClaimLock:
 
     @contextmanager
     def held(self) -> Iterator[None]:
+        """ValueError with one line after LOCK_TIMEOUT_S: a holder that hangs (a stopped process, a lost
+        connection the server has not noticed) must not stall every worker silently."""
         if self._path is not None:
             with self._path.open("a") as handle:
-                fcntl.flock(handle, fcntl.LOCK_EX)
+                deadline = time.monotonic() + LOCK_TIMEOUT_S
+                while True:
+                    try:
+                        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                        break
+                    except BlockingIOError:
+                        if time.monotonic() > deadline:
+                            raise ValueError(f"{self._path} held by another process for over {LOCK_TIMEOUT_S} s") \
+                                from None
+                        time.sleep(0.05)
                 yield
             return
         with self._engine.connect() as connection:
-            connection.execute(sqlalchemy.text("SELECT pg_advisory_lock(:key)"), {"key": _LOCK_KEY})
+            # lock_timeout bounds the wait for any lock, advisory ones included.
+            connection.execute(sqlalchemy.text(f"SET lock_timeout = '{LOCK_TIMEOUT_S}s'"))
+            try:
+                connection.execute(sqlalchemy.text("SELECT pg_advisory_lock(:key)"), {"key": _LOCK_KEY})
+            except sqlalchemy.exc.OperationalError as error:
+                raise ValueError(f"the claim lock: {_first_line(getattr(error, 'orig', error))}") from None
             try:
                 yield
             finally:
@@ -177,11 +212,12 @@ def _check_sqlite(path: Path, must_exist: bool) -> None:
             raise ValueError(f"{str(path)!r} is not a SQLite database")
         return  # an empty file: SQLite makes it a database
     try:
-        with sqlite3.connect(f"{path.as_uri()}?mode=ro", uri=True) as connection:
+        with sqlite3.connect(f"{path.as_uri()}?mode=ro", uri=True, timeout=SQLITE_TIMEOUT_S) as connection:
             tables = {row[0] for row in connection.execute("SELECT name FROM sqlite_master WHERE type='table'")}
     except sqlite3.Error as error:
         raise ValueError(f"cannot read database {str(path)!r}: {error}") from None
-    if tables and not {"studies", "trials", "alembic_version"} <= tables:
+    # Some of Optuna's tables and nothing else: another process is writing the schema of a new DB right now.
+    if not (tables <= _OPTUNA_TABLES or {"studies", "trials", "alembic_version"} <= tables):
         raise ValueError(f"{str(path)!r} is a SQLite database but not an Optuna storage")
 
 
@@ -200,6 +236,38 @@ def _check_connects(url: sqlalchemy.engine.URL) -> None:
 def _first_line(error: BaseException) -> str:
     lines = [line.strip() for line in str(error).splitlines() if line.strip()]
     return lines[0] if lines else type(error).__name__
+
+
+def shown_url(url: str) -> str:
+    """`url` with any password hidden, for messages."""
+    try:
+        return sqlalchemy.engine.make_url(url).render_as_string(hide_password=True)
+    except sqlalchemy.exc.ArgumentError:
+        return "the storage URL given"
+
+
+def check_writable(folder: Path, what: str) -> None:
+    """ValueError with one line unless `folder` can be written, or created; creates nothing."""
+    existing = Path(folder)
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ValueError(f"cannot write {what} {str(folder)!r}: {str(existing)!r} is not a folder")
+    try:
+        with tempfile.TemporaryFile(dir=existing):  # a probe: a read-only or full disk fails here, root or not
+            pass
+    except OSError as error:
+        raise ValueError(f"cannot write {what} {str(folder)!r}: {str(existing)!r}: {error.strerror or error}") from None
+
+
+def trials_with_heartbeat(storage: RDBStorage, trial_ids: list[int]) -> set[int]:
+    """Those of the trials that have a heartbeat row (Optuna's schema; its API says only which are stale)."""
+    if not trial_ids:
+        return set()
+    query = sqlalchemy.text("SELECT trial_id FROM trial_heartbeats WHERE trial_id IN :ids").bindparams(
+        sqlalchemy.bindparam("ids", expanding=True))
+    with storage.engine.connect() as connection:
+        return {row[0] for row in connection.execute(query, {"ids": trial_ids})}
 
 
 def load_study(storage: RDBStorage, name: str, sampler: optuna.samplers.BaseSampler | None = None) -> optuna.Study:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import re
 from dataclasses import dataclass
 from typing import Literal, get_args
@@ -117,7 +118,8 @@ class TrainConfig:
 
     def __post_init__(self):
         _check(self.mode in ("autotune", "fixed"), f"mode must be 'autotune' or 'fixed', got {self.mode!r}")
-        _check(self.xi > 0, f"xi must be > 0, got {self.xi}")
+        _check(math.isfinite(self.xi) and self.xi > 0, f"xi must be finite and > 0, got {self.xi}")
+        _check(self.seed >= 0, f"seed must be >= 0, got {self.seed}")  # numpy's SeedSequence takes no negative seed
         _check(self.count_scale > 0, f"count_scale must be > 0, got {self.count_scale}")
         _check(self.beta >= 0, f"beta must be >= 0, got {self.beta}")
         _check(self.elbo_convention in get_args(Convention),

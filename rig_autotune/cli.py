@@ -2,27 +2,20 @@
 
 Bad input exits with code 2 and one line on stderr; a loss that turns NaN exits with code 1.
 A subcommand is an `_add_<name>(subparsers)` that sets `run=` to its handler, listed in SUBCOMMANDS;
-handlers import what they drive when they run, so that `--help` stays instant.
+handlers import what they drive when they run, so that `--help` stays quick.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
 from pathlib import Path
 
+from harness.args import OneLineParser, fail, port, positive
+from harness.storage import STORAGE_VAR
 from rig.config import PROFILES, describe, make_config
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, not argparse's usage block
-        print(f"{self.prog}: error: {message} (see --help)", file=sys.stderr)
-        sys.exit(2)
-
-
-def fail(message: str, code: int = 2):
-    print(f"rig-autotune: error: {message}", file=sys.stderr)
-    sys.exit(code)
 
 
 def _add_train(subparsers) -> None:
@@ -130,27 +123,19 @@ def _print_start(config) -> None:
     print(device.describe(config), file=sys.stderr)
 
 
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
-
-
 def _add_storage_args(p, default: str) -> None:
     p.add_argument("--db", help=f"SQLite database file (default: {default})")
-    p.add_argument("--storage", help="a SQLAlchemy URL instead of --db: postgresql://user:pw@host/db (workers on "
-                                     "many machines) or sqlite:///path")
+    p.add_argument("--storage", default=os.environ.get(STORAGE_VAR) or None,
+                   help="a SQLAlchemy URL instead of --db: postgresql://user:pw@host/db (workers on many machines) or "
+                        f"sqlite:///path (default: the environment variable {STORAGE_VAR}, which keeps a password "
+                        "off the command line)")
     p.add_argument("--artifacts", help="folder of the trials' trajectories (default: DB-artifacts next to the "
                                        "SQLite file, else studies/artifacts)")
 
 
 def _add_worker_args(p) -> None:
-    p.add_argument("--workers", type=_positive, default=4, help="worker processes (default 4)")
-    p.add_argument("--threads", type=_positive,
+    p.add_argument("--workers", type=positive, default=4, help="worker processes (default 4)")
+    p.add_argument("--threads", type=positive,
                    help="threads per worker (default: cores // workers, at least 1)")
     _add_device_arg(p)
 
@@ -164,8 +149,8 @@ def _add_study(subparsers) -> None:
     p.add_argument("--mode", choices=("both", "fixed", "autotune"), default="both",
                    help="which studies: fixed (N_e, N_b, N_theta), autotune (xi), or both (default)")
     p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
-    p.add_argument("--trials", type=_positive, help="COMPLETE trials per study (default: the definition's, 40)")
-    p.add_argument("--heartbeat", type=_positive, default=30,
+    p.add_argument("--trials", type=positive, help="COMPLETE trials per study (default: the definition's, 40)")
+    p.add_argument("--heartbeat", type=positive, default=30,
                    help="seconds between a running trial's heartbeats, for new studies; a trial silent for 3x "
                         "as long is failed and retried (default 30)")
     _add_worker_args(p)
@@ -193,8 +178,8 @@ def _add_confirm(subparsers) -> None:
                     "curricula of E4: nav-curriculum, robot-curriculum) runs those instead, with no TPE study.")
     p.add_argument("--env", default="nowall", help="an env with a definition in studies/ (default: nowall)")
     p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
-    p.add_argument("--seeds", type=_positive, help="runs per method (default: the definition's, 10)")
-    p.add_argument("--heartbeat", type=_positive, default=30, help="as for study (default 30)")
+    p.add_argument("--seeds", type=positive, help="runs per method (default: the definition's, 10)")
+    p.add_argument("--heartbeat", type=positive, default=30, help="as for study (default 30)")
     _add_worker_args(p)
     _add_storage_args(p, "studies/ENV.db")
     p.set_defaults(run=_confirm)
@@ -204,7 +189,7 @@ def _add_dashboard(subparsers) -> None:
     p = subparsers.add_parser("dashboard", help="optuna-dashboard on a storage, bound to 127.0.0.1",
                               description="Serve optuna-dashboard on the storage at http://127.0.0.1:PORT.")
     p.add_argument("--env", default="nowall", help="whose default database to show (default: nowall)")
-    p.add_argument("--port", type=_positive, default=8080, help="(default 8080)")
+    p.add_argument("--port", type=port, default=8080, help="(default 8080)")
     _add_storage_args(p, "studies/ENV.db")
     p.set_defaults(run=_dashboard)
 
@@ -222,6 +207,7 @@ def _study(args) -> None:
         definition = load(args.env)
         devices = for_workers(args.device, args.workers)
         target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=False)
+        target.check_artifacts()
         names = prepare_tpe(target, definition, modes, args.profile, args.trials or definition.trials, args.heartbeat)
     except ValueError as error:
         fail(str(error))
@@ -236,6 +222,7 @@ def _worker(args) -> None:
     try:
         devices = for_workers(args.device, args.workers)
         target = resolve(None, args.db, args.storage, args.artifacts, must_exist=True)
+        target.check_artifacts()
         storage = target.open()
         for name in args.study:
             StudyPlan.from_study(load_study(storage, name))
@@ -260,6 +247,7 @@ def _confirm(args) -> None:
             raise ValueError(f"--seeds {seeds}: the study definition of {args.env} defines {len(definition.confirm_seeds)} seeds")
         # With given values (the curricula) nothing needs to exist before; otherwise the TPE studies do.
         target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=definition.given is None)
+        target.check_artifacts()
         name = prepare_confirm(target, definition, args.profile, seeds, args.heartbeat)
     except ValueError as error:
         fail(str(error))
@@ -278,10 +266,13 @@ def _dashboard(args) -> None:
 
     try:
         target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=True)
+        target.check_artifacts()
         print(f"optuna-dashboard on {target.shown}: http://127.0.0.1:{args.port}", file=sys.stderr)
         serve_dashboard(target, args.port)
     except ValueError as error:
         fail(str(error))
+    except KeyboardInterrupt:
+        sys.exit(130)
 
 
 def _add_calibrate(subparsers) -> None:
@@ -320,8 +311,8 @@ def _calibrate(args) -> None:
         xi_range = definition.xi if definition else (0.1, 2.0)
         paper = definition and (definition.paper or definition.given)
         xis = tuple(args.xi or sorted({xi_range[0], xi_range[1], *([paper.xi] if paper else [])}))
-        if min(xis) <= 0:
-            raise ValueError("--xi must be > 0")
+        if not all(math.isfinite(xi) and xi > 0 for xi in xis):
+            raise ValueError(f"--xi must be finite and > 0, got {', '.join(map(str, xis))}")
     except ValueError as error:
         fail(str(error))
     _print_start(config)
@@ -346,8 +337,8 @@ SUBCOMMANDS = (_add_train, _add_calibrate, _add_study, _add_worker, _add_confirm
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="rig-autotune", description=__doc__.splitlines()[0])
-    subparsers = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser = OneLineParser(prog="rig-autotune", description=__doc__.splitlines()[0])
+    subparsers = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     for add in SUBCOMMANDS:
         add(subparsers)
     return parser
