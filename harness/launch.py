@@ -199,7 +199,7 @@ class _Progress:
                          if t.datetime_complete and t.datetime_start and t.state.is_finished()]
             remaining = max(0, plan.budget - tally.done(plan))
             # Remaining trials over the workers, each as long as the mean finished trial so far.
-            eta = "?" if not durations else _clock(sum(durations) / len(durations) * remaining / self.workers)
+            eta = "?" if not durations else clock(sum(durations) / len(durations) * remaining / self.workers)
             best = "-" if tally.best is None else f"{tally.best:.3f}"
             postfix = f"running {tally.running}, failed {tally.failed}, best {best}, ETA {eta}"
             if (bar.n, bar.postfix) != (tally.done(plan), postfix):  # a log file gets a line per change only
@@ -212,7 +212,8 @@ class _Progress:
             bar.close()
 
 
-def _clock(seconds: float) -> str:
+def clock(seconds: float) -> str:
+    """h:mm:ss, for progress lines and ETAs."""
     seconds = int(seconds)
     return f"{seconds // 3600}:{seconds // 60 % 60:02d}:{seconds % 60:02d}"
 
@@ -244,7 +245,7 @@ def _report_time(studies: dict[str, optuna.Study], started: datetime, workers: i
                 if "cost" in t.user_attrs:
                     overheads.append(span - t.user_attrs["cost"]["wall_s"])
     if overheads:
-        print(f"took {_clock(wall)}; workers spent {sum(spans) / (workers * wall):.0%} of their time in trials; "
+        print(f"took {clock(wall)}; workers spent {sum(spans) / (workers * wall):.0%} of their time in trials; "
               f"harness overhead {sum(overheads) / sum(spans):.2%} of trial time "
               f"({sum(overheads) / len(overheads):.2f} s per trial)", file=sys.stderr)
 

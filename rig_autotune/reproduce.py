@@ -23,6 +23,7 @@ from optuna.trial import TrialState
 
 from experiments import elbo_diversity
 from harness.definition import load
+from harness.launch import clock
 from harness.plan import StudyPlan, Tally, study_name
 from harness.storage import resolve
 from rig.config import PROFILES
@@ -119,18 +120,13 @@ def progress(step: Step, profile: str) -> Progress:
     return Progress(min(done, step.trials), tuple(seconds))
 
 
-def _clock(seconds: float) -> str:
-    seconds = int(seconds)
-    return f"{seconds // 3600}:{seconds // 60 % 60:02d}:{seconds % 60:02d}"
-
-
 def status_line(index: int, steps: tuple[Step, ...], profile: str, workers: int) -> str:
     """`[reproduce i/n] <step>: its trials; the plan's trials and ETA`."""
     states = [progress(step, profile) for step in steps]
     total, done = sum(s.trials for s in steps), sum(p.done for p in states)
     durations = [d for p in states for d in p.seconds]
     remaining = total - done
-    eta = _clock(sum(durations) / len(durations) * remaining / workers) if durations else "?"
+    eta = clock(sum(durations) / len(durations) * remaining / workers) if durations else "?"
     step, state = steps[index], states[index]
     own = f"{state.done}/{step.trials} trials stored" if step.trials else "always rerun"
     return f"[reproduce {index + 1}/{len(steps)}] {step.name} ({own}); plan {done}/{total} trials, ETA {eta}"
@@ -149,7 +145,7 @@ def run(steps: tuple[Step, ...], profile: str, workers: int) -> int:
             print(f"reproduce: {step.name} stopped with exit code {code}; rerun the same command to resume "
                   f"(the step alone: python -m {' '.join(step.command)})", file=sys.stderr)
             return code
-        print(f"[reproduce] {step.name}: done in {_clock(time.perf_counter() - started)}", file=sys.stderr)
+        print(f"[reproduce] {step.name}: done in {clock(time.perf_counter() - started)}", file=sys.stderr)
     print(f"reproduce: every step is done; the report is {steps[-1].db}", file=sys.stderr)
     return 0
 
