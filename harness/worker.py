@@ -231,7 +231,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--study", action="append", required=True, help="study name (repeatable)")
     parser.add_argument("--parent", type=int, help="stop when the process with this pid is no longer the parent")
     args = parser.parse_args(argv)
-    signal.signal(signal.SIGTERM, _raise_interrupt)
+    # SIGINT too, explicitly: a parent started by `cmd &` in a script ignores SIGINT, its workers inherit
+    # that, and Python then installs no KeyboardInterrupt; the parent stops its workers with a SIGINT.
+    for stop in _SIGNALS:
+        signal.signal(stop, _raise_interrupt)
     if args.parent is not None:
         # Started with the signals blocked, which it inherits: the kernel hands a signal that the main
         # thread blocks to a thread that does not, and Python would then run the handler at once.

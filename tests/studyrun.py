@@ -21,10 +21,10 @@ def cli(*args, timeout=400):
     return subprocess.run([*COMMAND, *map(str, args)], capture_output=True, text=True, timeout=timeout, cwd=ROOT)
 
 
-def start(*args) -> subprocess.Popen:
+def start(*args, **popen) -> subprocess.Popen:
     """The command in the background, its output (stdout and stderr) in one pipe."""
     return subprocess.Popen([*COMMAND, *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            cwd=ROOT)
+                            cwd=ROOT, **popen)
 
 
 def study_of(url, name):
@@ -60,7 +60,7 @@ def running_trials(db, name, parent, epochs=range(1, 10**6), timeout=240):
             continue
         try:
             trials = study_of(sqlite_url(db), name).get_trials(states=(TrialState.RUNNING,))
-        except (KeyError, sqlalchemy.exc.OperationalError):  # no study yet, or its schema half-made
+        except (KeyError, sqlalchemy.exc.OperationalError, sqlalchemy.exc.IntegrityError):  # no study yet, or its schema half-made
             continue
         found = [t for t in trials if len(t.intermediate_values) in epochs and "worker" in t.user_attrs]
         if found:

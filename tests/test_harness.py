@@ -183,13 +183,20 @@ def test_a_worker_killed_mid_trial_is_retried_and_the_budget_still_met(tmp_path)
     assert retry.params == victim.params and retry.user_attrs["seed"] == victim.user_attrs["seed"]
 
 
-@pytest.mark.parametrize("sent", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
-def test_a_stop_signal_stops_the_workers_and_a_rerun_resumes(tmp_path, sent):
-    """Ctrl-C, `timeout` or systemd, a closed terminal: the workers stop with the parent, their trials requeued."""
+def _ignore_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@pytest.mark.parametrize("sent,sigint_ignored", [(signal.SIGINT, False), (signal.SIGTERM, False),
+                                                 (signal.SIGHUP, False), (signal.SIGTERM, True)])
+def test_a_stop_signal_stops_the_workers_and_a_rerun_resumes(tmp_path, sent, sigint_ignored):
+    """Ctrl-C, `timeout` or systemd, a closed terminal: the workers stop with the parent, their trials requeued.
+    Also when the parent was started with SIGINT ignored, as `cmd &` in a script starts it (its workers
+    inherit that, and the parent stops them with a SIGINT)."""
     db = tmp_path / "interrupt.db"
     args = ["study", "--env", "nowall", "--mode", "fixed", "--profile", "smoke", "--trials", 4, "--workers", 2,
             "--db", db]
-    parent = start(*args)
+    parent = start(*args, preexec_fn=_ignore_sigint if sigint_ignored else None)
     assert running_trials(db, NAMES[0], parent), "no trial was seen running"
     workers = children(parent.pid)
     for pid in workers:  # the storage URL, which may hold a password, is in their environment only
