@@ -70,9 +70,9 @@ def prepare_confirm(target: StorageTarget, definition: StudyDefinition, profile:
             trial = present.get((run["method"], run["seed"]))
             if trial is None:
                 study.enqueue_trial(run["params"], user_attrs={k: run[k] for k in ("method", "mode", "seed")})
-            elif trial.params != run["params"]:
-                raise ValueError(f"study {name} already ran {run['method']} with {trial.params}, but the best is now "
-                                 f"{run['params']}; use another --db to confirm the new values")
+            elif _planned_params(trial) != run["params"]:
+                raise ValueError(f"study {name} already ran {run['method']} with {_planned_params(trial)}, but the "
+                                 f"best is now {run['params']}; use another --db to confirm the new values")
         if stored is not None and stored.budget < len(runs):  # --seeds adds runs
             study.set_user_attr(PLAN_ATTR, dataclasses.replace(stored, budget=len(runs)).to_attr())
     return name
@@ -104,6 +104,11 @@ def _best_params(storage, name: str, definition: StudyDefinition, profile: str) 
 
 def _params(counts: Counts) -> dict:
     return {"N_e": counts.n_e, "N_b": counts.n_b, "N_theta": counts.n_theta}
+
+
+def _planned_params(trial: optuna.trial.FrozenTrial) -> dict:
+    """The parameters a run was planned with: a WAITING trial holds them only as enqueue_trial's fixed_params."""
+    return trial.params or trial.system_attrs.get("fixed_params", {})
 
 
 def _counts_as_planned(trial: optuna.trial.FrozenTrial) -> bool:

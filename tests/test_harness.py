@@ -163,6 +163,21 @@ def test_confirm_runs_the_best_values_and_the_baselines_per_seed(smoke):
     assert again.returncode == 0 and snapshot(study_of(smoke["url"], "nowall-confirm-smoke")) == before
 
 
+def test_confirm_rerun_while_runs_still_wait_adds_and_changes_nothing(smoke, tmp_path):
+    """A confirmation stopped early leaves WAITING runs, whose planned values are not yet their params."""
+    from harness.prepare import prepare_confirm
+    from harness.storage import resolve
+
+    db = tmp_path / "copy.db"
+    with sqlite3.connect(smoke["db"]) as source, sqlite3.connect(db) as copy:
+        source.backup(copy)
+    target = resolve("nowall", str(db), None, None, must_exist=True)
+    name = prepare_confirm(target, load("nowall"), "smoke", 1, 30)
+    before = snapshot(study_of(sqlite_url(db), name))
+    assert prepare_confirm(target, load("nowall"), "smoke", 1, 30) == name
+    assert snapshot(study_of(sqlite_url(db), name)) == before
+
+
 def test_a_worker_killed_mid_trial_is_retried_and_the_budget_still_met(tmp_path):
     db = tmp_path / "kill.db"
     parent = start("study", "--env", "nowall", "--mode", "autotune", "--profile", "smoke", "--trials", 8, "--workers", 4,
