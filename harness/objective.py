@@ -9,6 +9,8 @@ elbo_convention (the units of its -ELBO), worker (host:pid), series (a list per 
 entry per epoch), cost (totals), and after an exception its error (the worker records it, whatever
 raised); as intermediate values the image distance of every epoch; as an artifact the
 evaluation trajectories (`trajectories.npz`, id in the user attribute trajectories_artifact).
+Trials with the same env, seed and VAE settings share one pretrained VAE (rig.pretrain_cache), kept in
+the artifact folder's `pretrained/` for every worker of the study.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from optuna.artifacts import FileSystemArtifactStore, upload_artifact
 from harness.definition import TPE_METHODS, Counts, scaled_counts
 from harness.plan import StudyPlan
 from rig.config import TrainConfig, make_config
+from rig.pretrain_cache import PretrainCache
 from rig.trainer import EpochStats, train
 
 TRAJECTORIES = "trajectories.npz"
@@ -53,7 +56,7 @@ def _configure(trial: optuna.Trial, plan: StudyPlan, threads: int, device: str) 
 
 
 def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifactStore, threads: int,
-              device: str = "cpu") -> float:
+              device: str = "cpu", pretrain_cache: PretrainCache | None = None) -> float:
     config = _configure(trial, plan, threads, device)
     trial.set_user_attr("config", dataclasses.asdict(config))
     trial.set_user_attr("elbo_convention", config.elbo_convention)  # the units of every L the trial records
@@ -65,7 +68,7 @@ def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifac
         recorder.save(artifacts, wall_s=time.perf_counter() - wall, cpu_s=time.process_time() - cpu)
 
     try:
-        train(config, recorder)
+        train(config, recorder, pretrain_cache)
     except Exception:  # pruned, NaN, out of memory, ...: the epochs done are kept; the worker records why
         save()
         raise

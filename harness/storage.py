@@ -24,6 +24,7 @@ from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
 from optuna.storages._rdb.models import BaseModel as _OptunaTables
 
 import studies
+from rig.pretrain_cache import PretrainCache
 
 STUDIES_DIR = Path(studies.__file__).parent
 SQLITE_TIMEOUT_S = 60
@@ -34,6 +35,8 @@ MAX_RETRIES = 3
 """a trial whose worker died is retried this often, then given up (and TPE samples a new one)"""
 LOCK_TIMEOUT_S = 300
 """how long a worker waits for the claim lock, held for milliseconds, before it gives up with an error"""
+PRETRAINED = "pretrained"
+"""the artifact folder's subfolder of pretrained VAEs (rig.pretrain_cache)"""
 ARTIFACTS_ATTR = "artifacts"
 """the study user attribute naming the artifact folder of its trials (absolute), for the reports"""
 STORAGE_VAR = "RIG_AUTOTUNE_STORAGE"
@@ -107,6 +110,10 @@ class StorageTarget:
     def artifact_store(self) -> FileSystemArtifactStore:
         self.artifacts.mkdir(parents=True, exist_ok=True)
         return FileSystemArtifactStore(str(self.artifacts))
+
+    def pretrain_cache(self) -> PretrainCache:
+        """Pretrained VAEs shared by the study's trials, beside their artifacts (derived data: safe to delete)."""
+        return PretrainCache(self.artifacts / PRETRAINED)
 
     def check_artifacts(self) -> None:
         check_writable(self.artifacts, "the artifact folder")

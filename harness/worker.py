@@ -151,7 +151,7 @@ def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int, d
     with _Heartbeat(j.storage, trial_id, j.plan.heartbeat_s):
         try:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)  # a pending interrupt lands in this try
-            value = run_trial(trial, j.plan, target.artifact_store(), threads, device)
+            value = run_trial(trial, j.plan, target.artifact_store(), threads, device, target.pretrain_cache())
             if not math.isfinite(value):
                 raise ValueError(f"the objective is {value}")
             line = f"{trial.params}: {value:.4f} in {time.perf_counter() - start:.1f} s"

@@ -23,6 +23,7 @@ from rig.buffer import LatentReplayBuffer
 from rig.config import TrainConfig
 from rig.device import frames_device
 from rig.envs import env_schedule, make_env
+from rig.pretrain_cache import Pretrained, PretrainCache, key
 from rig.sac import SAC
 from rig.vae import IMAGE_SHAPE, ConvVAE, ElboTerms, VAETrainer
 
@@ -113,7 +114,7 @@ class _Start:
     pretrain: ElboTerms
 
 
-def _start(config: TrainConfig, env_name: str) -> _Start:
+def _start(config: TrainConfig, env_name: str, cache: PretrainCache | None = None) -> _Start:
     if config.threads:
         torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
@@ -121,8 +122,34 @@ def _start(config: TrainConfig, env_name: str) -> _Start:
     env, eval_env = _make_envs(env_name, config, stage=0)
     vae = ConvVAE(config.latent_dim).to(config.device)  # built on the CPU: the same weights on every device
     vae_trainer = VAETrainer(vae, config.beta, config.vae_lr, config.elbo_convention)
-    terms = _pretrain_vae(vae_trainer, _goal_images(env, config.vae_pretrain_images), config, vae_rng)
+    terms = _pretrained(vae_trainer, env, config, env_name, vae_rng, cache)
     return _Start(buffer_rng, goal_rng, env, eval_env, vae_trainer, terms)
+
+
+def _pretrained(trainer: VAETrainer, env: gym.Env, config: TrainConfig, env_name: str, rng: np.random.Generator,
+                cache: PretrainCache | None) -> ElboTerms:
+    """Pretraining on goal images rendered by `env`, or its result from the cache: the same state, bit for bit."""
+    if cache is None:
+        return _pretrain_vae(trainer, _goal_images(env, config.vae_pretrain_images), config, rng)
+    device = trainer.vae.device
+    entry = key(config, env_name)
+    with cache.lock(entry):
+        found = cache.load(entry)
+        if found is None:
+            terms = _pretrain_vae(trainer, _goal_images(env, config.vae_pretrain_images), config, rng)
+            cache.store(entry, Pretrained(
+                vae=trainer.vae.state_dict(), optimizer=trainer.optimizer.state_dict(), terms=terms,
+                torch_rng=torch.get_rng_state(),
+                cuda_rng=torch.cuda.get_rng_state(device) if device.type == "cuda" else None,
+                env_rng=env.unwrapped.np_random.bit_generator.state))
+            return terms
+    trainer.vae.load_state_dict(found.vae)
+    trainer.optimizer.load_state_dict(found.optimizer)
+    torch.set_rng_state(found.torch_rng)
+    if device.type == "cuda":
+        torch.cuda.set_rng_state(found.cuda_rng, device)
+    env.unwrapped.np_random.bit_generator.state = found.env_rng
+    return found.terms
 
 
 def pretrain(config: TrainConfig) -> ElboTerms:
@@ -134,10 +161,12 @@ def pretrain(config: TrainConfig) -> ElboTerms:
     return setup.pretrain
 
 
-def train(config: TrainConfig, callback: Callback | None = None) -> TrainResult:
+def train(config: TrainConfig, callback: Callback | None = None,
+          pretrain_cache: PretrainCache | None = None) -> TrainResult:
+    """The run; `pretrain_cache` (optional) keeps pretrained VAEs for the next run that needs the same one."""
     schedule = dict(env_schedule(config.env, config.curriculum_scale))
     env_name = schedule[0]
-    setup = _start(config, env_name)
+    setup = _start(config, env_name, pretrain_cache)
     env, eval_env, vae_trainer, goal_rng = setup.env, setup.eval_env, setup.vae_trainer, setup.goal_rng
     vae = vae_trainer.vae
     action_dim = int(np.prod(env.action_space.shape))

@@ -108,6 +108,11 @@ def test_every_trial_records_its_epochs_costs_and_trajectories(smoke):
         assert len(seeds) == 8
 
 
+def test_trials_with_the_same_seed_share_one_pretrained_vae(smoke):
+    # trial k of either study trains with seed k: 16 trials, 8 pretrainings, in the artifact folder
+    assert len(list(Path(f"{smoke['db']}-artifacts", "pretrained").glob("*.pt"))) == 8
+
+
 def test_rerunning_the_same_command_adds_and_changes_nothing(smoke):
     before = [snapshot(study_of(smoke["url"], name)) for name in NAMES]
     result = cli(*smoke["args"])
@@ -342,12 +347,12 @@ def test_the_trial_callback_honours_a_pruner(tmp_path):
 def test_a_trial_that_raises_is_failed_with_its_reason_and_the_worker_goes_on(tmp_path, monkeypatch):
     real_train = objective_module.train
 
-    def nan_at_epoch_1(config, callback):
+    def nan_at_epoch_1(config, callback, pretrain_cache):
         def failing(stats):
             callback(stats)
             if stats.epoch == 1:
                 raise NonFiniteLossError("epoch 1: the Q loss is nan")
-        return real_train(config, failing)
+        return real_train(config, failing, pretrain_cache)
 
     monkeypatch.setattr(objective_module, "train", nan_at_epoch_1)
     target = resolve("nowall", str(tmp_path / "nan.db"), None, None, must_exist=False)

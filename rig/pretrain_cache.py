@@ -1,0 +1,97 @@
+"""Pretrained VAEs kept on disk, so that runs which would pretrain the same VAE do it once.
+
+Every run with the same env, seed and VAE settings renders the same goal images and pretrains the
+same VAE: both TPE studies' trial n (they share seed n), every method of a confirmation seed, a
+retried trial. The cache holds what pretraining leaves behind, so that a run which finds it goes on
+bit for bit as if it had pretrained itself (a test compares whole runs): the VAE's weights and Adam
+state, the held-out L, the torch random state after pretraining, and the exploration env's random
+state after rendering the goal images (its reset draws everything else afresh).
+
+One file per key, written to a temporary name and renamed, loaded with `torch.load(weights_only=True)`
+(tensors and plain values only, never pickled objects). A file lock per key makes a run wait while
+another computes the same entry, rather than computing it twice. An unreadable file is recomputed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import filelock
+import torch
+
+from rig.config import TrainConfig
+from rig.vae import ElboTerms
+
+FORMAT = 1
+"""bumped whenever what pretraining does or what an entry holds changes, so old entries are not used"""
+
+KEY_FIELDS = ("seed", "max_path_length", "threads", "device", "latent_dim", "beta", "elbo_convention", "vae_lr",
+              "vae_pretrain_images", "vae_pretrain_epochs", "vae_pretrain_batch_size")
+"""the config fields pretraining depends on (besides the first stage's env); threads, since the number of
+threads can change the order of a sum and so the last bits"""
+
+
+@dataclass(frozen=True)
+class Pretrained:
+    """The state a run is in right after pretraining its VAE."""
+
+    vae: dict
+    """the VAE's state_dict"""
+    optimizer: dict
+    """its Adam's state_dict"""
+    terms: ElboTerms
+    """held-out L of the pretrained VAE"""
+    torch_rng: torch.Tensor
+    """torch's CPU random state after pretraining"""
+    cuda_rng: torch.Tensor | None
+    """the VAE's CUDA device's random state after pretraining (None on the CPU)"""
+    env_rng: dict
+    """the exploration env's np_random bit-generator state after the goal images"""
+
+
+def key(config: TrainConfig, env_name: str) -> str:
+    values = {name: getattr(config, name) for name in KEY_FIELDS}
+    values.update(env=env_name, torch=torch.__version__, format=FORMAT)
+    return hashlib.sha256(json.dumps(values, sort_keys=True).encode()).hexdigest()[:24]
+
+
+class PretrainCache:
+    """A folder of pretrained VAEs that every worker of a study (and every machine sharing it) reads."""
+
+    def __init__(self, folder: str | Path):
+        self.folder = Path(folder)
+
+    def lock(self, entry: str) -> filelock.FileLock:
+        """Held while an entry is looked up and, if missing, computed and stored."""
+        self.folder.mkdir(parents=True, exist_ok=True)
+        return filelock.FileLock(self.folder / f"{entry}.lock")
+
+    def load(self, entry: str) -> Pretrained | None:
+        path = self.folder / f"{entry}.pt"
+        if not path.exists():
+            return None
+        try:
+            saved = torch.load(path, weights_only=True)
+            return Pretrained(vae=saved["vae"], optimizer=saved["optimizer"], terms=ElboTerms(**saved["terms"]),
+                              torch_rng=saved["torch_rng"], cuda_rng=saved["cuda_rng"], env_rng=saved["env_rng"])
+        except Exception:  # noqa: BLE001 - truncated, foreign or old: recomputed and replaced
+            return None
+
+    def store(self, entry: str, pretrained: Pretrained) -> None:
+        saved = {**{f.name: getattr(pretrained, f.name) for f in dataclasses.fields(Pretrained)},
+                 "terms": dataclasses.asdict(pretrained.terms)}
+        handle, temporary = tempfile.mkstemp(dir=self.folder, prefix=f".{entry}.")
+        os.close(handle)
+        try:
+            torch.save(saved, temporary)
+            os.replace(temporary, self.folder / f"{entry}.pt")
+        finally:
+            if os.path.exists(temporary):
+                os.unlink(temporary)
+
