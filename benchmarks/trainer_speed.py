@@ -5,6 +5,7 @@
 - Navigation frames per second, one env stepping and batched rendering.
 - VAE training steps per second.
 - The share of one quick-profile epoch's time spent in each phase.
+- The CPU seconds of one quick trial that pretrains its VAE and of one that finds it in the cache.
 - With a GPU: SAC at the paper's sizes against SB3 on the same GPU, VAE steps/s and one paper-profile
   epoch's phases there (benchmarks.gpu_check measures more, for the issue's closing note).
 """
@@ -157,6 +158,33 @@ def _epoch_share_lines(profile: str = "quick", device: str = "cpu", threads: int
     return lines
 
 
+def _trial_lines(threads: int = 1) -> list[str]:
+    """CPU seconds of one quick trial (nowall, fixed mode at quick's reference counts) that pretrains its
+    VAE, and of the same trial again, which finds the VAE in the cache (the same run, bit for bit)."""
+    import tempfile
+
+    from rig.config import make_config
+    from rig.pretrain_cache import PretrainCache
+    from rig.trainer import train
+
+    config = make_config("quick", mode="fixed", threads=threads)
+    with tempfile.TemporaryDirectory() as folder:
+        cache, cpu = PretrainCache(folder), []
+        for _ in range(2):
+            start = time.process_time()
+            ran = train(config, pretrain_cache=cache).epochs
+            cpu.append(time.process_time() - start)
+    phases = {p[:-2]: sum(getattr(e, p) for e in ran) for p in ("explore_s", "update_s", "eval_s", "vae_s")}
+    shares = ", ".join(f"{name} {seconds:.1f} s" for name, seconds in phases.items())
+    # A TPE trial k shares its seed with the other study's trial k; a confirmation seed serves 5 methods.
+    studies = 0.5 * cpu[0] + 0.5 * cpu[1]
+    confirm = 0.2 * cpu[0] + 0.8 * cpu[1]
+    return [f"quick trial (nowall, fixed, N_e = N_theta = 300, N_b = 30,000): {cpu[0]:5.1f} CPU-s pretraining its VAE, "
+            f"{cpu[1]:5.1f} CPU-s from the cache ({cpu[0] / cpu[1]:.2f}x); epochs' wall: {shares}",
+            f"expected CPU-s per trial with the cache: {studies:5.1f} in a pair of TPE studies (half the trials "
+            f"pretrain), {confirm:5.1f} in a confirmation study (a fifth), against {cpu[0]:5.1f} without it"]
+
+
 def run(threads: int = 1) -> list[str]:
     torch.set_num_threads(threads)
     lines = [f"torch {torch.__version__}, {threads} thread(s)"]
@@ -169,6 +197,7 @@ def run(threads: int = 1) -> list[str]:
     lines += _navigation_lines()
     lines.append(_vae_line())
     lines += _epoch_share_lines()
+    lines += _trial_lines(threads)
     return lines + _gpu_lines()
 
 

@@ -22,10 +22,11 @@ from harness.definition import LIMITED_BASELINES, count_scale
 from harness.args import OneLineParser, fail
 from harness.storage import STORAGE_VAR, STUDIES_DIR, check_writable
 from reports.catalog import Catalog, open_catalog
+from reports.claims import ClaimsTable, gather_claims
 from reports.draw import draw_bands, draw_coverage, draw_history, draw_importances
 from reports.gather import (BandFigure, CoverageFigure, MissingData, SelectedTable, Source, TotalsTable, coverage_envs,
                             gather_comparison, gather_counts, gather_coverage, gather_curriculum, gather_elbo_classes,
-                            gather_elbo_robot, gather_selected, gather_totals, gather_tpe_studies)
+                            gather_elbo_robot, gather_selected, gather_totals, gather_tpe_studies, stage_ends)
 from reports.style import label
 from rig.config import PROFILES
 from rig.envs import CURRICULA
@@ -148,6 +149,23 @@ def totals_markdown(table: TotalsTable) -> str:
     return "\n".join(lines)
 
 
+def claims_markdown(table: ClaimsTable) -> str:
+    lines = [f"Each claim of the paper against this profile's runs ({table.profile}); ✓ / ✗ mark the cases where the "
+             f"claim's rule holds / fails. A claim that does not reproduce is a finding about the method at this "
+             f"scale, reported as measured.", "",
+             "| claim | the paper | our numbers | verdict |", "| --- | --- | --- | --- |"]
+    for c in table.claims:
+        numbers = "<br>".join(c.evidence) or "–"
+        verdict = f"**{c.verdict}**" + (" on the data so far" if c.missing and c.evidence else "") + \
+            f". Rule: {c.rule}." + (f" Missing: {c.missing}" if c.missing else "")
+        lines.append(f"| {c.id} | {c.paper} | {numbers} | {verdict} |")
+    return "\n".join(lines)
+
+
+def claims_section(catalog: Catalog, profile: str, out: Path) -> list[Section]:
+    return [Section("The paper's claims", claims_markdown(gather_claims(catalog, profile)))]
+
+
 def selected_markdown(table: SelectedTable) -> str:
     def value(best, key, digits):
         if best is None or key not in best.params:
@@ -209,13 +227,10 @@ def coverage_sections(catalog: Catalog, profile: str, out: Path) -> list[Section
 
 def classes_markdown(data: BandFigure) -> str:
     """-beta-ELBO at the end of the first {0, 1} stage, of the {0..9} stage and of the run, per setting."""
-    classes = data.panels[0].bands[0].mean
-    first_end = classes.index(classes[0] + 1) - 1 if classes[0] + 1 in classes else 0
-    peak_end = len(classes) - 1 - classes[::-1].index(max(classes))
     lines = ["| setting | runs | −β-ELBO, {0, 1} (first stage) | −β-ELBO, {0..9} | −β-ELBO, {0, 1} (last stage) |",
              "| --- | ---: | ---: | ---: | ---: |"]
     for band in data.panels[1].bands:
-        cells = " | ".join(f"{band.mean[i]:.1f} ± {band.std[i]:.1f}" for i in (first_end, peak_end, len(classes) - 1))
+        cells = " | ".join(f"{band.mean[i]:.1f} ± {band.std[i]:.1f}" for i in stage_ends(data.panels[0].bands[0].mean))
         lines.append(f"| {label(band.key)} | {band.runs} | {cells} |")
     return "At the last epoch of a stage (mean ± std over seeds):\n\n" + "\n".join(lines)
 
@@ -290,10 +305,10 @@ def optuna_sections(catalog: Catalog, profile: str, out: Path) -> list[Section]:
 
 
 SECTIONS: tuple[Callable[[Catalog, str, Path], list[Section]], ...] = (
-    elbo_sections, comparison_section, counts_section, selected_section, coverage_sections, curriculum_sections,
+    claims_section, elbo_sections, comparison_section, counts_section, selected_section, coverage_sections, curriculum_sections,
     optuna_sections,
 )
-"""in the paper's order: E1, E2, E3, E4, then Optuna's plots"""
+"""the claims first, then the paper's order: E1, E2, E3, E4, then Optuna's plots"""
 
 
 def build(dbs: list[str], profile: str, out: Path, urls: list[str] = ()) -> list[Section]:

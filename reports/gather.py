@@ -388,6 +388,14 @@ def _elbo_studies(catalog: Catalog, profile: str, part: str) -> tuple[StudyRef, 
     return catalog.select(lambda s: s.elbo is not None and s.elbo["part"] == part and s.elbo["profile"] == profile)
 
 
+def stage_ends(classes) -> tuple[int, int, int]:
+    """The epochs that end the first stage, the largest stage (all classes) and the run, from the
+    number of classes per epoch."""
+    classes = list(classes)
+    first = classes.index(classes[0] + 1) - 1 if classes[0] + 1 in classes else 0
+    return first, len(classes) - 1 - classes[::-1].index(max(classes)), len(classes) - 1
+
+
 def gather_elbo_classes(catalog: Catalog, profile: str) -> tuple[BandFigure, ...]:
     """Paper Fig. explain_kl_change, one figure per dataset study: the number of classes in the data,
     and the test -beta-ELBO, KL and -log p per (beta, z) over the epochs of the class curriculum."""
@@ -413,11 +421,14 @@ def gather_elbo_classes(catalog: Catalog, profile: str) -> tuple[BandFigure, ...
     return tuple(figures)
 
 
+ROBOT_PANELS = {"camera_elevation": "Sim: camera angles", "workspace_scale": "Sim: workspace"}
+"""the paper's panel title of each E1 robot variable"""
+
+
 def gather_elbo_robot(catalog: Catalog, profile: str) -> BandFigure:
     """Paper Fig. explain_elbo_on_RIG (simulated panels): test -beta-ELBO on reach goal images over the
     VAE's epochs, one curve per camera elevation and per workspace size."""
     panels, refs, notes = [], [], []
-    titles = {"camera_elevation": "Sim: camera angles", "workspace_scale": "Sim: workspace"}
     found = {ref.elbo["variable"]: ref for ref in _elbo_studies(catalog, profile, "robot")}
     for variable in ROBOT_VARIABLES:
         ref = found.get(variable)
@@ -429,7 +440,7 @@ def gather_elbo_robot(catalog: Catalog, profile: str) -> BandFigure:
         groups: dict[str, list[Run]] = {}
         for run in sorted(runs, key=lambda r: r.params[variable]):
             groups.setdefault(robot_key(variable, run.params[variable]), []).append(run)
-        panels.append(Panel(titles[variable], "test −β-ELBO", tuple(band(k, rs, "neg_elbo") for k, rs in groups.items()),
+        panels.append(Panel(ROBOT_PANELS[variable], "test −β-ELBO", tuple(band(k, rs, "neg_elbo") for k, rs in groups.items()),
                             log=True))  # the first epochs are ten times the converged values
     if not panels:
         raise MissingData(f"no E1 robot study with a COMPLETE trial at profile {profile}; "

@@ -1,0 +1,204 @@
+"""The paper's claims C1-C6, each checked against the study DBs by a rule stated with it.
+
+`gather_claims` is a gatherer like those of reports.gather (catalog -> frozen dataclass, nothing
+drawn): for each claim the numbers that bear on it and a verdict. A claim whose data is missing
+gets the verdict "no data" and the command that makes the data. The rules are written here, once,
+so that a reader can disagree with a verdict by reading one line.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import numpy as np
+
+from harness.definition import GIVEN, LIMITED_BASELINES, OPTUNA_BEST, count_scale
+from reports.gather import (PAPER_ENVS, ROBOT_PANELS, BandFigure, MissingData, Stat, TotalsRow, gather_curriculum,
+                            gather_elbo_classes, gather_elbo_robot, gather_totals, stage_ends)
+from reports.catalog import Catalog
+from rig.envs import CURRICULA
+
+REPRODUCED, PARTLY, NOT_REPRODUCED, NO_DATA = "reproduced", "partly", "not reproduced", "no data"
+
+
+@dataclass(frozen=True)
+class Claim:
+    id: str
+    """C1 ... C6"""
+    paper: str
+    """what the paper states"""
+    rule: str
+    """how the verdict is decided from the numbers"""
+    evidence: tuple[str, ...]
+    """our numbers, one line per env, setting or switch (mean ± std, n), each case marked ✓ (holds) or ✗"""
+    verdict: str
+    """reproduced, partly, not reproduced, or no data"""
+    missing: str = ""
+    """what data is missing and the command that makes it ('' when all is there)"""
+
+
+@dataclass(frozen=True)
+class ClaimsTable:
+    profile: str
+    claims: tuple[Claim, ...]
+
+
+def _verdict(held: list[bool]) -> str:
+    """Every case holds: reproduced; some: partly; none: not reproduced."""
+    if not held:
+        return NO_DATA
+    return REPRODUCED if all(held) else PARTLY if any(held) else NOT_REPRODUCED
+
+
+def _mark(held: bool) -> str:
+    return "✓" if held else "✗"
+
+
+def _s(stat: Stat, n: int, digits: int = 0) -> str:
+    return f"{stat.mean:,.{digits}f} ± {stat.std:,.{digits}f} (n={n})"
+
+
+def _c1(catalog: Catalog, profile: str) -> Claim:
+    paper = "−β-ELBO rises as classes are added to the data and falls back as they are removed (Fig. 2)."
+    rule = "per (β, z): L at the end of the {0..9} stage > at the end of the first {0, 1} stage, and > at the end of the last"
+    try:
+        figures = gather_elbo_classes(catalog, profile)
+    except MissingData as error:
+        return Claim("C1", paper, rule, (), NO_DATA, str(error))
+    evidence, held = [], []
+    for data in figures:
+        first, peak, last = stage_ends(data.panels[0].bands[0].mean)
+        for band in data.panels[1].bands:
+            start, top, end = (band.mean[i] for i in (first, peak, last))
+            held.append(top > start and top > end)
+            evidence.append(f"{_mark(held[-1])} {data.source.studies[0][1]}, {band.key}: {start:,.0f} → {top:,.0f} → "
+                            f"{end:,.0f} (std {band.std[peak]:,.0f} at the peak, n={band.runs})")
+    return Claim("C1", paper, rule, tuple(evidence), _verdict(held))
+
+
+ROBOT_ORDER = {ROBOT_PANELS["camera_elevation"]: (-1, "elevation towards top-down (−90°)"),
+               ROBOT_PANELS["workspace_scale"]: (1, "workspace scale")}
+"""per E1 robot panel: the sign of the expected trend over its conditions (sorted by value), and its name"""
+
+
+def _c2(catalog: Catalog, profile: str) -> Claim:
+    paper = "−β-ELBO is larger with a larger workspace or a camera that shows more of the motion (Fig. 3)."
+    rule = "final L strictly monotone over each variable's conditions: rising with the workspace, rising as the camera turns top-down"
+    try:
+        data = gather_elbo_robot(catalog, profile)
+    except MissingData as error:
+        return Claim("C2", paper, rule, (), NO_DATA, str(error))
+    evidence, held = [], []
+    for panel in data.panels:
+        sign, name = ROBOT_ORDER[panel.title]
+        finals = [b.mean[-1] for b in panel.bands]
+        held.append(bool(np.all(sign * np.diff(finals) > 0)))
+        evidence.append(f"{_mark(held[-1])} {name}: " + ", ".join(f"{b.key} {b.mean[-1]:,.0f} ± {b.std[-1]:,.0f} (n={b.runs})"
+                                                for b in panel.bands))
+    missing = "; ".join(data.source.notes)
+    return Claim("C2", paper, rule, tuple(evidence), _verdict(held), missing)
+
+
+def _per_env(catalog: Catalog, profile: str) -> tuple[dict[str, dict[str, TotalsRow]], str]:
+    """The confirmation totals by env and method, and a note on the paper's envs that have none."""
+    try:
+        rows = gather_totals(catalog, profile).rows
+    except MissingData:
+        rows = ()
+    found: dict[str, dict[str, TotalsRow]] = {}
+    for row in rows:
+        found.setdefault(row.env, {})[row.method] = row
+    absent = [env for env in PAPER_ENVS if env not in found]
+    missing = (f"no confirmation runs of {', '.join(absent)}: `make reproduce PROFILE={profile}` (or per env "
+               f"`make study ENV=... PROFILE={profile}` then `make confirm ENV=... PROFILE={profile}`)") if absent else ""
+    return found, missing
+
+
+BEST_XI, BEST_FIXED = OPTUNA_BEST["autotune"], OPTUNA_BEST["fixed"]
+
+
+def _c3(found: dict, missing: str) -> Claim:
+    paper = "Optuna's best ξ performs as well as Optuna's best fixed counts (Fig. 4, Sec. V-B)."
+    rule = "per env: the two methods' mean final image distances differ by at most their pooled std over the seeds"
+    evidence, held = [], []
+    for env, methods in found.items():
+        xi, fixed = methods.get(BEST_XI), methods.get(BEST_FIXED)
+        if xi and fixed:
+            gap, pooled = xi.objective.mean - fixed.objective.mean, np.sqrt((xi.objective.std ** 2 + fixed.objective.std ** 2) / 2)
+            held.append(abs(gap) <= pooled)
+            evidence.append(f"{_mark(held[-1])} {env}: best ξ {_s(xi.objective, xi.runs, 2)}, best fixed {_s(fixed.objective, fixed.runs, 2)}; "
+                            f"difference {gap:+.2f}, pooled std {pooled:.2f}")
+    return Claim("C3", paper, rule, tuple(evidence), _verdict(held), missing)
+
+
+TOTALS = (("env_steps", "env steps"), ("grad_updates", "gradient updates"), ("mean_buffer", "stored transitions (mean over epochs)"))
+
+
+def _c4(found: dict, missing: str, scale: float) -> Claim:
+    paper = "Auto-tuning always uses fewer gradient updates, exploration steps and stored transitions than fixed counts (Sec. V-B)."
+    rule = "per env and quantity: the best-ξ runs' mean total < the best-fixed runs' (ratio < 1)"
+    evidence, held = [], []
+    for env, methods in found.items():
+        xi, fixed = methods.get(BEST_XI), methods.get(BEST_FIXED)
+        if xi and fixed:
+            parts = []
+            for key, name in TOTALS:
+                ratio = getattr(xi, key).mean / getattr(fixed, key).mean
+                held.append(ratio < 1)
+                parts.append(f"{_mark(held[-1])} {name} {getattr(xi, key).mean / scale:,.0f} vs {getattr(fixed, key).mean / scale:,.0f} "
+                             f"({ratio:.2f}×)")
+            evidence.append(f"{env} (paper units, n={xi.runs}/{fixed.runs}): " + "; ".join(parts))
+    return Claim("C4", paper, rule, tuple(evidence), _verdict(held), missing)
+
+
+def _c5(found: dict, missing: str) -> Claim:
+    paper = "The limited baselines (too little exploration, buffer or updates) do worse (Fig. 4)."
+    rule = "per env and baseline: its mean final image distance > both best methods' means"
+    evidence, held = [], []
+    for env, methods in found.items():
+        best = [methods[m].objective.mean for m in (BEST_XI, BEST_FIXED) if m in methods]
+        if not best:
+            continue
+        for baseline in LIMITED_BASELINES:
+            row = methods.get(baseline.name)
+            if row:
+                held.append(row.objective.mean > max(best))
+                evidence.append(f"{_mark(held[-1])} {env}, {baseline.name}: {_s(row.objective, row.runs, 2)} against the best methods' "
+                                f"{', '.join(f'{b:.2f}' for b in best)}")
+    return Claim("C5", paper, rule, tuple(evidence), _verdict(held), missing)
+
+
+def _c6(catalog: Catalog, profile: str) -> Claim:
+    paper = ("In the curricula, auto-tuning raises its counts after each switch of env and learns faster than "
+             "fixed counts (Fig. 6).")
+    rule = ("per switch at epoch e: auto-tuning's mean N_e at e + 1 (the first count set from the new env's L) > at e; "
+            "and its mean image distance over the new stage < the fixed counts'")
+    evidence, held, missing = [], [], []
+    for curriculum in CURRICULA:
+        try:
+            data: BandFigure = gather_curriculum(catalog, profile, curriculum)
+        except MissingData as error:
+            missing.append(str(error))
+            continue
+        n_e, distance = ({b.key: b for b in data.panels[i].bands} for i in (0, 2))
+        xi, fixed = GIVEN["autotune"], GIVEN["fixed"]
+        if xi not in n_e or fixed not in n_e:
+            missing.append(f"{curriculum}: both methods' runs are needed")
+            continue
+        bounds = [e for e, _ in data.switches] + [len(n_e[xi].mean)]
+        for (start, name), end in zip(data.switches, bounds[1:]):
+            if start + 1 >= len(n_e[xi].mean):
+                continue
+            before, after = n_e[xi].mean[start], n_e[xi].mean[start + 1]
+            ours, theirs = (float(np.mean(distance[m].mean[start:end])) for m in (xi, fixed))
+            held += [after > before, ours < theirs]
+            evidence.append(f"{curriculum} → {name} (epoch {start}): {_mark(held[-2])} N_e {before:,.0f} → {after:,.0f}; "
+                            f"{_mark(held[-1])} image distance over the stage {ours:.2f} (auto-tuning) vs {theirs:.2f} "
+                            f"(fixed), n={n_e[xi].runs}/{n_e[fixed].runs}")
+    return Claim("C6", paper, rule, tuple(evidence), _verdict(held), "; ".join(missing))
+
+
+def gather_claims(catalog: Catalog, profile: str) -> ClaimsTable:
+    """C1-C6 with their numbers and verdicts, from whatever the DBs hold."""
+    found, missing = _per_env(catalog, profile)
+    return ClaimsTable(profile, (_c1(catalog, profile), _c2(catalog, profile), _c3(found, missing),
+                                 _c4(found, missing, count_scale(profile)), _c5(found, missing), _c6(catalog, profile)))
