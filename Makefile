@@ -59,8 +59,11 @@ report: venv
 # the command in its environment, so that neither make's echo nor `ps` shows a password). Reruns
 # resume and never pass the budget. `worker` joins STUDY (names, space-separated) from another machine;
 # `confirm` runs the confirmation study once both TPE studies are done; `dashboard` serves optuna-dashboard
-# on 127.0.0.1:PORT.
+# on 127.0.0.1:PORT. OBJECTIVES=distance,cost (or distance,cpu) makes multi-objective TPE studies of their
+# own, <env>-<mode>-mo-cost-<profile>, minimising the image distance and the run's gradient updates + env
+# steps (or CPU seconds); `make report` draws their Pareto fronts.
 MODE    := both
+OBJECTIVES :=
 WORKERS := 4
 TRIALS  :=
 STORAGE :=
@@ -73,13 +76,14 @@ study worker confirm dashboard report: export RIG_AUTOTUNE_STORAGE = $(STORAGE)
 endif
 study: venv system-deps
 	$(VENV)/bin/rig-autotune study --env '$(ENV)' --mode '$(MODE)' --profile '$(PROFILE)' --workers '$(WORKERS)' \
-		$(if $(TRIALS),--trials '$(TRIALS)') $(WHERE)
+		$(if $(TRIALS),--trials '$(TRIALS)') $(if $(OBJECTIVES),--objectives '$(OBJECTIVES)') $(WHERE)
 
 worker: venv system-deps
 	$(VENV)/bin/rig-autotune worker $(foreach s,$(STUDY),--study '$(s)') --workers '$(WORKERS)' $(WHERE)
 
 confirm: venv system-deps
-	$(VENV)/bin/rig-autotune confirm --env '$(ENV)' --profile '$(PROFILE)' --workers '$(WORKERS)' $(WHERE)
+	$(VENV)/bin/rig-autotune confirm --env '$(ENV)' --profile '$(PROFILE)' --workers '$(WORKERS)' \
+		$(if $(OBJECTIVES),--objectives '$(OBJECTIVES)') $(WHERE)
 
 dashboard: venv
 	$(VENV)/bin/rig-autotune dashboard --env '$(ENV)' --port '$(PORT)' $(WHERE)

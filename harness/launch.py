@@ -225,7 +225,9 @@ def _summary(studies: dict[str, optuna.Study], plans: dict[str, StudyPlan]) -> b
         study = studies[name]
         tally = _tally(study)
         line = f"{name}: {tally.done(plan)}/{plan.budget} done, {tally.failed} failed"
-        if tally.best is not None:
+        if tally.best is not None and len(plan.objectives) > 1:
+            line += f", Pareto front of {len(study.best_trials)} trials, best distance {tally.best:.4f}"
+        elif tally.best is not None:
             line += f", best {tally.best:.4f} (trial {study.best_trial.number}, {study.best_trial.params})"
         met = met and tally.finished(plan) and tally.done(plan) >= plan.budget
         print(line, file=sys.stderr)

@@ -2,13 +2,14 @@
 
 The objective is the mean evaluation image distance over the last `objective_epochs` (3) epochs: with
 few evaluation episodes per epoch (10 in the paper, 5 in quick) the last epoch alone is noisy, and a
-short window still measures where training ended rather than how fast it got there.
+short window still measures where training ended rather than how fast it got there. A multi-objective
+study (its plan's `objectives`, see OBJECTIVES) also minimises what the run cost.
 
 Each trial records (user attributes): method, mode, seed, config (the resolved TrainConfig),
 elbo_convention (the units of its -ELBO), worker (host:pid), series (a list per epochs.csv column, one
 entry per epoch), cost (totals), and after an exception its error (the worker records it, whatever
-raised); as intermediate values the image distance of every epoch; as an artifact the
-evaluation trajectories (`trajectories.npz`, id in the user attribute trajectories_artifact).
+raised); as intermediate values (single-objective studies) the image distance of every epoch; as an
+artifact the evaluation trajectories (`trajectories.npz`, id in the user attribute trajectories_artifact).
 """
 
 from __future__ import annotations
@@ -24,12 +25,22 @@ import numpy as np
 import optuna
 from optuna.artifacts import FileSystemArtifactStore, upload_artifact
 
-from harness.definition import TPE_METHODS, Counts, scaled_counts
+from harness.definition import TPE_METHODS, Counts, count_scale, scaled_counts
 from harness.plan import StudyPlan
 from rig.config import TrainConfig, make_config
 from rig.trainer import EpochStats, train
 
 TRAJECTORIES = "trajectories.npz"
+OBJECTIVES: dict[str, str] = {
+    "distance": "final image distance",
+    "cost": "SAC gradient updates + env steps (paper units)",
+    "cpu": "CPU seconds",
+}
+"""the objectives a study may minimise, with their names as the study stores them (metric names, which
+optuna-dashboard shows): the mean eval image distance over the last epochs; the run's gradient updates
+plus exploration env steps (warm-up and evaluation steps excluded) in the paper's units, i.e. the
+profile's counts / count_scale, as N_e, N_b and N_theta are searched; the CPU seconds of the trial's
+process (all its threads). Every one is minimised."""
 
 
 def _configure(trial: optuna.Trial, plan: StudyPlan, threads: int, device: str) -> TrainConfig:
@@ -53,12 +64,12 @@ def _configure(trial: optuna.Trial, plan: StudyPlan, threads: int, device: str) 
 
 
 def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifactStore, threads: int,
-              device: str = "cpu") -> float:
+              device: str = "cpu") -> list[float]:
     config = _configure(trial, plan, threads, device)
     trial.set_user_attr("config", dataclasses.asdict(config))
     trial.set_user_attr("elbo_convention", config.elbo_convention)  # the units of every L the trial records
     trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
-    recorder = _Recorder(trial)
+    recorder = _Recorder(trial, intermediate=len(plan.objectives) == 1)
     wall, cpu = time.perf_counter(), time.process_time()
 
     def save():
@@ -71,26 +82,53 @@ def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifac
         raise
     # Not saved on KeyboardInterrupt: the trial is requeued, and its retry must not inherit a partial series.
     save()
-    return objective(recorder.series()["image_distance"], plan.objective_epochs)
+    return objective_values(plan, recorder.series()["image_distance"], recorder.cost)
 
 
 def objective(image_distances: list[float], last: int) -> float:
     return float(np.mean(image_distances[-last:]))
 
 
+def paper_cost(cost: dict, profile: str) -> float:
+    """A run's gradient updates plus env steps (its `cost` user attribute) in the paper's units."""
+    return (cost["grad_updates"] + cost["env_steps"]) / count_scale(profile)
+
+
+def objective_values(plan: StudyPlan, image_distances: list[float], cost: dict) -> list[float]:
+    """The trial's values, one per objective of the plan, in its order."""
+    value = {"distance": lambda: objective(image_distances, plan.objective_epochs),
+             "cost": lambda: paper_cost(cost, plan.profile), "cpu": lambda: float(cost["cpu_s"])}
+    return [value[name]() for name in plan.objectives]
+
+
+def parse_objectives(text: str) -> tuple[str, ...]:
+    """`distance`, or `distance,cost` / `distance,cpu` (a multi-objective study); ValueError otherwise.
+    The distance comes first: confirm, the progress lines and the reports read it as values[0]."""
+    names = tuple(name.strip() for name in text.split(","))
+    costs = [name for name in OBJECTIVES if name != "distance"]
+    if names[0] != "distance" or len(names) > 2 or not set(names[1:]) <= set(costs):
+        raise ValueError(f"--objectives {text!r}: choose distance, or distance and one of {', '.join(costs)} "
+                         f"(e.g. distance,cost)")
+    return names
+
+
 class _Recorder:
     """The trainer callback: intermediate values every epoch, the rest when the trial ends."""
 
-    def __init__(self, trial: optuna.Trial):
+    def __init__(self, trial: optuna.Trial, intermediate: bool):
         self.trial = trial
+        self.intermediate = intermediate
         self.rows: list[dict] = []
         self.positions: list[np.ndarray] = []
         self.goal_positions: list[np.ndarray] = []
+        self.cost: dict = {}
 
     def __call__(self, stats: EpochStats) -> None:
         self.rows.append({key: _plain(value) for key, value in stats.row().items()})
         self.positions.append(stats.positions)
         self.goal_positions.append(stats.goal_positions)
+        if not self.intermediate:  # Optuna keeps intermediate values, and prunes, in single-objective studies only
+            return
         self.trial.report(stats.image_distance, stats.epoch)
         if self.trial.should_prune():
             raise optuna.TrialPruned(f"pruned after epoch {stats.epoch}")
@@ -102,13 +140,14 @@ class _Recorder:
         series = self.series()
         sizes, nbytes = series.get("buffer_size", [0]), series.get("buffer_bytes", [0])
         self.trial.set_user_attr("series", series)
-        self.trial.set_user_attr("cost", {
+        self.cost = {
             "env_steps": series.get("env_steps", [0])[-1],
             "grad_updates": series.get("grad_updates", [0])[-1],
             "peak_buffer_transitions": max(sizes), "mean_buffer_transitions": float(np.mean(sizes)),
             "peak_buffer_bytes": max(nbytes), "mean_buffer_bytes": float(np.mean(nbytes)),
             "wall_s": wall_s, "cpu_s": cpu_s,
-        })
+        }
+        self.trial.set_user_attr("cost", self.cost)
         if not self.rows:
             return
         with tempfile.TemporaryDirectory() as folder:

@@ -51,14 +51,17 @@ class StudyPlan:
     """search range of xi"""
     heartbeat_s: int
     """heartbeat interval of running trials; a trial silent for 3x this long is failed and retried"""
+    objectives: tuple[str, ...] = ("distance",)
+    """what the trials minimise (harness.objective.OBJECTIVES), the image distance first; more than one:
+    a multi-objective study, whose best trials are a Pareto front"""
 
     @classmethod
     def create(cls, definition: StudyDefinition, kind: Kind, mode: Mode | None, profile: str, budget: int,
-               heartbeat_s: int) -> StudyPlan:
+               heartbeat_s: int, objectives: tuple[str, ...] = ("distance",)) -> StudyPlan:
         return cls(kind=kind, env=definition.env, profile=profile, mode=mode, budget=budget, seed=definition.seed,
                    epochs=scaled_epochs(definition, profile), objective_epochs=definition.objective_epochs,
                    n_e=definition.n_e, n_b=definition.n_b, n_theta=definition.n_theta, xi=definition.xi,
-                   heartbeat_s=heartbeat_s)
+                   heartbeat_s=heartbeat_s, objectives=objectives)
 
     @property
     def grace_period_s(self) -> int:
@@ -72,7 +75,8 @@ class StudyPlan:
         if PLAN_ATTR not in study.user_attrs:
             raise ValueError(f"study {study.study_name} was not created by rig-autotune (it has no plan)")
         values = dict(study.user_attrs[PLAN_ATTR])
-        for name in ("n_e", "n_b", "n_theta", "xi"):  # the storage gives JSON lists back
+        values.setdefault("objectives", ("distance",))  # stored before multi-objective studies existed
+        for name in ("n_e", "n_b", "n_theta", "xi", "objectives"):  # the storage gives JSON lists back
             values[name] = tuple(values[name])
         return cls(**values)
 
@@ -83,9 +87,12 @@ class StudyPlan:
                 and getattr(self, f.name) != getattr(other, f.name)]
 
 
-def study_name(env: str, mode_or_confirm: str, profile: str) -> str:
-    """`<env>-fixed-<profile>`, `<env>-autotune-<profile>` and `<env>-confirm-<profile>`."""
-    return f"{env}-{mode_or_confirm}-{profile}"
+def study_name(env: str, mode_or_confirm: str, profile: str, objectives: tuple[str, ...] = ("distance",)) -> str:
+    """`<env>-fixed-<profile>`, `<env>-autotune-<profile>` and `<env>-confirm-<profile>`; a multi-objective
+    study `<env>-<mode>-mo-<cost>-<profile>` (e.g. nowall-fixed-mo-cost-quick), so that it never shares a
+    name, and so a DB entry, with the single-objective study of the same space."""
+    costs = f"mo-{'-'.join(objectives[1:])}-" if len(objectives) > 1 else ""
+    return f"{env}-{mode_or_confirm}-{costs}{profile}"
 
 
 @dataclass(frozen=True)
@@ -103,14 +110,14 @@ class Tally:
     failed: int
     """all FAIL trials (stale heartbeats and interrupts too)"""
     best: float | None
-    """the best COMPLETE value"""
+    """the best COMPLETE value of the first objective (the image distance)"""
 
     @classmethod
     def of(cls, trials: list[optuna.trial.FrozenTrial]) -> Tally:
         def count(state):
             return sum(t.state == state for t in trials)
 
-        values = [t.value for t in trials if t.state == TrialState.COMPLETE]
+        values = [t.values[0] for t in trials if t.state == TrialState.COMPLETE]
         return cls(complete=count(TrialState.COMPLETE), running=count(TrialState.RUNNING),
                    waiting=count(TrialState.WAITING), failed=count(TrialState.FAIL),
                    errors=sum(t.state == TrialState.FAIL and "error" in t.user_attrs for t in trials),

@@ -1,6 +1,10 @@
 """Creates (or finds) the studies before any worker starts: the two TPE studies, and the confirmation
 study with its planned runs. Reruns find what exists and add only what is missing.
 
+A multi-objective TPE study (distance and a cost) is a study of its own name (harness.plan.study_name)
+with one direction per objective and the objectives' names as metric names, which optuna-dashboard
+shows on its Pareto-front plot. Its workers sample with Optuna's multi-objective TPE (harness.worker).
+
 Confirmation runs are enqueued trials (`enqueue_trial`): their parameters are fixed, their user
 attributes say method, mode and seed, and the workers take them as WAITING trials; TPE never samples
 in a confirmation study.
@@ -14,21 +18,23 @@ import optuna
 from optuna.trial import TrialState
 
 from harness.definition import GIVEN, OPTUNA_BEST, Counts, Mode, StudyDefinition
+from harness.objective import OBJECTIVES
 from harness.plan import PLAN_ATTR, StudyPlan, Tally, study_name
 from harness.storage import StorageTarget, load_study
 
 
 def prepare_tpe(target: StorageTarget, definition: StudyDefinition, modes: list[Mode], profile: str,
-                budget: int, heartbeat_s: int) -> list[str]:
+                budget: int, heartbeat_s: int, objectives: tuple[str, ...] = ("distance",)) -> list[str]:
     """The TPE studies' names; each is created once, with its plan. A rerun may change only the budget."""
-    plans = {study_name(definition.env, mode, profile): StudyPlan.create(definition, "tpe", mode, profile, budget,
-                                                                           heartbeat_s) for mode in modes}
+    plans = {study_name(definition.env, mode, profile, objectives):
+             StudyPlan.create(definition, "tpe", mode, profile, budget, heartbeat_s, objectives) for mode in modes}
     storage = target.open()
     with target.lock().held():
         stored = {name: _stored_plan(storage, name, plan) for name, plan in plans.items()}
         for name, plan in plans.items():
             if stored[name] is None:
-                study = optuna.create_study(study_name=name, storage=storage, direction="minimize")
+                study = optuna.create_study(study_name=name, storage=storage, directions=["minimize"] * len(objectives))
+                study.set_metric_names([OBJECTIVES[o] for o in objectives])
                 study.set_user_attr(PLAN_ATTR, plan.to_attr())
             elif stored[name].budget != budget:  # --trials extends (or ends) a study
                 load_study(storage, name).set_user_attr(PLAN_ATTR, dataclasses.replace(stored[name],

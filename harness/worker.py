@@ -69,12 +69,22 @@ def join(target: StorageTarget, lock: ClaimLock, name: str) -> _Joined:
     with lock.held():  # the j-th worker ever to join gets sampler seed seed + j, on any machine
         index = study.user_attrs.get("workers_joined", 0)
         study.set_user_attr("workers_joined", index + 1)
-    # constant_liar: a worker's sampler treats the others' running trials as bad, so that parallel
-    # workers do not all try the same point.
-    sampler = optuna.samplers.TPESampler(seed=plan.seed + index, constant_liar=True)
+    sampler = _sampler(plan.seed + index)
     print(f"joined {name} with sampler seed {plan.seed + index}", flush=True)
     return _Joined(name=name, plan=plan, storage=storage, study=load_study(storage, name, sampler),
                    study_id=storage.get_study_id_from_name(name))
+
+
+def _sampler(seed: int) -> optuna.samplers.TPESampler:
+    """TPE, for single- and multi-objective studies alike (Optuna's TPESampler is MOTPE when a study has
+    several directions). constant_liar: a worker's sampler treats the others' running trials as bad, so
+    that parallel workers do not all try the same point. Not NSGA-II for the multi-objective studies: its
+    first generation (population_size, 50 by default) is random sampling, more trials than a 40-trial
+    budget holds, and a population small enough for a few generations within 40 trials (8: five) gives
+    its selection and crossover little to work with; Optuna's docs suggest TPESampler or GPSampler, as
+    sample efficient, below 1000 trials (NSGAIIISampler's note). MOTPE's first 10 trials are random
+    (n_startup_trials), as the single-objective studies' are."""
+    return optuna.samplers.TPESampler(seed=seed, constant_liar=True)
 
 
 _WAIT, _DONE = "wait", "done"
@@ -147,14 +157,14 @@ def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int, d
     """Runs the claimed trial and tells its state; after an interrupt, requeues it and re-raises."""
     trial_id = _trial_id(j, trial)
     start = time.perf_counter()
-    value, state, error, interrupted = None, TrialState.COMPLETE, None, False
+    values, state, error, interrupted = None, TrialState.COMPLETE, None, False
     with _Heartbeat(j.storage, trial_id, j.plan.heartbeat_s):
         try:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)  # a pending interrupt lands in this try
-            value = run_trial(trial, j.plan, target.artifact_store(), threads, device)
-            if not math.isfinite(value):
-                raise ValueError(f"the objective is {value}")
-            line = f"{trial.params}: {value:.4f} in {time.perf_counter() - start:.1f} s"
+            values = run_trial(trial, j.plan, target.artifact_store(), threads, device)
+            if not all(map(math.isfinite, values)):
+                raise ValueError(f"the objective is {values}")
+            line = f"{trial.params}: {', '.join(f'{v:.6g}' for v in values)} in {time.perf_counter() - start:.1f} s"
         except optuna.TrialPruned as pruned:
             state, line = TrialState.PRUNED, str(pruned)
         except KeyboardInterrupt:
@@ -162,7 +172,7 @@ def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int, d
         except UpdateFinishedTrialError:  # it reported to a trial that another worker failed meanwhile
             state, line = None, _MEANWHILE
         except Exception as raised:  # training, the artifact folder or the storage: the worker goes on
-            value, state, error = None, TrialState.FAIL, f"{type(raised).__name__}: {raised}"
+            values, state, error = None, TrialState.FAIL, f"{type(raised).__name__}: {raised}"
             line = f"failed: {error}"
         finally:
             signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)  # the tell below is not interrupted
@@ -170,7 +180,7 @@ def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int, d
         if state is not None:
             if error is not None:  # the stop rule counts trials with an error, whatever raised it
                 trial.set_user_attr("error", error)
-            if j.study.tell(trial, value, state=state, skip_if_finished=True).state != state:
+            if j.study.tell(trial, values, state=state, skip_if_finished=True).state != state:
                 line = _MEANWHILE
             elif interrupted:
                 _retry(j, trial_id)

@@ -150,12 +150,20 @@ def _add_study(subparsers) -> None:
                    help="which studies: fixed (N_e, N_b, N_theta), autotune (xi), or both (default)")
     p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
     p.add_argument("--trials", type=positive, help="COMPLETE trials per study (default: the definition's, 40)")
+    _add_objectives_arg(p)
     p.add_argument("--heartbeat", type=positive, default=30,
                    help="seconds between a running trial's heartbeats, for new studies; a trial silent for 3x "
                         "as long is failed and retried (default 30)")
     _add_worker_args(p)
     _add_storage_args(p, "studies/ENV.db")
     p.set_defaults(run=_study)
+
+
+def _add_objectives_arg(p) -> None:
+    p.add_argument("--objectives", default="distance",
+                   help="what the trials minimise: distance (the default: the final eval image distance), or "
+                        "distance,cost (also SAC gradient updates + env steps, in the paper's units) or distance,cpu "
+                        "(also CPU seconds): multi-objective TPE in studies of their own, <env>-<mode>-mo-<cost>-<profile>")
 
 
 def _add_worker(subparsers) -> None:
@@ -179,6 +187,7 @@ def _add_confirm(subparsers) -> None:
     p.add_argument("--env", default="nowall", help="an env with a definition in studies/ (default: nowall)")
     p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
     p.add_argument("--seeds", type=positive, help="runs per method (default: the definition's, 10)")
+    _add_objectives_arg(p)
     p.add_argument("--heartbeat", type=positive, default=30, help="as for study (default 30)")
     _add_worker_args(p)
     _add_storage_args(p, "studies/ENV.db")
@@ -197,18 +206,21 @@ def _add_dashboard(subparsers) -> None:
 def _study(args) -> None:
     from harness.definition import load
     from harness.devices import for_workers
+    from harness.objective import parse_objectives
     from harness.prepare import prepare_tpe
     from harness.storage import resolve
     from rig.envs import env_schedule
 
     modes = ["fixed", "autotune"] if args.mode == "both" else [args.mode]
     try:
+        objectives = parse_objectives(args.objectives)
         env_schedule(args.env)
         definition = load(args.env)
         devices = for_workers(args.device, args.workers)
         target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=False)
         target.check_artifacts()
-        names = prepare_tpe(target, definition, modes, args.profile, args.trials or definition.trials, args.heartbeat)
+        names = prepare_tpe(target, definition, modes, args.profile, args.trials or definition.trials, args.heartbeat,
+                            objectives)
     except ValueError as error:
         fail(str(error))
     _run_workers(target, names, args, devices)
@@ -234,11 +246,17 @@ def _worker(args) -> None:
 def _confirm(args) -> None:
     from harness.definition import load
     from harness.devices import for_workers
+    from harness.objective import parse_objectives
     from harness.prepare import prepare_confirm
     from harness.storage import resolve
     from rig.envs import env_schedule
 
     try:
+        if len(parse_objectives(args.objectives)) > 1:
+            # A front has no one best trial to confirm; choosing a point of it is the user's call.
+            raise ValueError(f"--objectives {args.objectives}: confirm runs the best trials of the single-objective "
+                             "studies; a multi-objective study has a Pareto front instead (make report draws it): "
+                             "train a point of it with `rig-autotune train`")
         env_schedule(args.env)
         devices = for_workers(args.device, args.workers)
         definition = load(args.env)
