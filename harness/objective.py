@@ -89,16 +89,17 @@ def objective(image_distances: list[float], last: int) -> float:
     return float(np.mean(image_distances[-last:]))
 
 
-def paper_cost(cost: dict, profile: str) -> float:
-    """A run's gradient updates plus env steps (its `cost` user attribute) in the paper's units."""
-    return (cost["grad_updates"] + cost["env_steps"]) / count_scale(profile)
-
-
 def objective_values(plan: StudyPlan, image_distances: list[float], cost: dict) -> list[float]:
     """The trial's values, one per objective of the plan, in its order."""
-    value = {"distance": lambda: objective(image_distances, plan.objective_epochs),
-             "cost": lambda: paper_cost(cost, plan.profile), "cpu": lambda: float(cost["cpu_s"])}
-    return [value[name]() for name in plan.objectives]
+    return [objective(image_distances, plan.objective_epochs) if name == "distance" else
+            cost_value(name, cost, plan.profile) for name in plan.objectives]
+
+
+def cost_value(name: str, cost: dict, profile: str) -> float:
+    """Objective `name` (cost or cpu) of a run at `profile`, from its `cost` user attribute."""
+    if name == "cost":
+        return (cost["grad_updates"] + cost["env_steps"]) / count_scale(profile)
+    return float(cost["cpu_s"])
 
 
 def parse_objectives(text: str) -> tuple[str, ...]:

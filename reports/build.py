@@ -22,10 +22,11 @@ from harness.definition import LIMITED_BASELINES, count_scale
 from harness.args import OneLineParser, fail
 from harness.storage import STORAGE_VAR, STUDIES_DIR, check_writable
 from reports.catalog import Catalog, open_catalog
-from reports.draw import draw_bands, draw_coverage, draw_history, draw_importances
-from reports.gather import (BandFigure, CoverageFigure, MissingData, SelectedTable, Source, TotalsTable, coverage_envs,
-                            gather_comparison, gather_counts, gather_coverage, gather_curriculum, gather_elbo_classes,
-                            gather_elbo_robot, gather_selected, gather_totals, gather_tpe_studies)
+from reports.draw import draw_bands, draw_coverage, draw_history, draw_importances, draw_pareto
+from reports.gather import (BandFigure, CoverageFigure, MissingData, ParetoFigure, SelectedTable, Source, TotalsTable,
+                            coverage_envs, gather_comparison, gather_counts, gather_coverage, gather_curriculum,
+                            gather_elbo_classes, gather_elbo_robot, gather_pareto, gather_selected, gather_totals,
+                            gather_tpe_studies)
 from reports.style import label
 from rig.config import PROFILES
 from rig.envs import CURRICULA
@@ -289,11 +290,53 @@ def optuna_sections(catalog: Catalog, profile: str, out: Path) -> list[Section]:
     return sections
 
 
+def _params(params) -> str:
+    return ", ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v:,}" for k, v in params.items())
+
+
+def pareto_markdown(data: ParetoFigure) -> str:
+    """Each front's points, and the confirmation methods drawn as points."""
+    lines = []
+    for panel in data.panels:
+        unit = "paper units" if panel.objective == "cost" else "s"
+        lines += ["", f"{panel.env}, the Pareto fronts (N_e, N_b, N_θ in the paper's units):", "",
+                  f"| space | trial | final image distance | {panel.objective} ({unit}) | parameters |",
+                  "| --- | ---: | ---: | ---: | --- |"]
+        lines += [f"| {label(f.key)} | {p.number} | {p.distance:.3f} | {p.cost:,.0f} | {_params(p.params)} |"
+                  for f in panel.fronts for p in f.front]
+        if panel.markers:
+            lines += ["", f"| confirmation method | runs | final image distance | {panel.objective} ({unit}) |",
+                      "| --- | ---: | ---: | ---: |"]
+            lines += [f"| {label(m.key)} | {m.runs} | {_stat(m.distance, 3)} | {_stat(m.cost)} |" for m in panel.markers]
+    return "\n".join(lines)
+
+
+def pareto_section(catalog: Catalog, profile: str, out: Path) -> list[Section]:
+    title = "Pareto fronts of image distance and cost (beyond the paper)"
+    reproduces = "no paper figure: multi-objective TPE (`make study OBJECTIVES=distance,cost`)"
+    try:
+        data = gather_pareto(catalog, profile)
+    except MissingData as error:
+        return [_missing(title, reproduces, error)]
+    files = _save(draw_pareto(data), out, "pareto")
+    runs = [f"{p.env} — " + "; ".join([f"{label(f.key)} ({len(f.trials)} trials, {len(f.front)} on the front)"
+                                       for f in p.fronts] + [f"{label(m.key)} ({m.runs})" for m in p.markers])
+            for p in data.panels]
+    text = (f"Beyond the paper ({reproduces}). Each study minimises the final image distance (the single-objective "
+            f"studies' objective) and a cost: the run's SAC gradient updates + exploration env steps (warm-up and "
+            f"evaluation excluded) in the paper's units, i.e. the profile's counts / {count_scale(profile):.3g} "
+            f"(`OBJECTIVES=distance,cost`), or its CPU seconds (`distance,cpu`). A front's step line is the least "
+            f"distance found up to each cost; lower left is better. The confirmation runs (their own seeds) are "
+            f"each method's mean ± std.\n\n{_provenance(data.source, runs)}\n\n{_image(files, title)}\n"
+            f"{pareto_markdown(data)}")
+    return [Section(title, text, files)]
+
+
 SECTIONS: tuple[Callable[[Catalog, str, Path], list[Section]], ...] = (
     elbo_sections, comparison_section, counts_section, selected_section, coverage_sections, curriculum_sections,
-    optuna_sections,
+    optuna_sections, pareto_section,
 )
-"""in the paper's order: E1, E2, E3, E4, then Optuna's plots"""
+"""in the paper's order: E1, E2, E3, E4, then Optuna's plots and what goes beyond the paper"""
 
 
 def build(dbs: list[str], profile: str, out: Path, urls: list[str] = ()) -> list[Section]:

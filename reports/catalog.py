@@ -62,7 +62,8 @@ class Run:
 
     study: str
     number: int
-    value: float
+    values: tuple[float, ...]
+    """the trial's values, one per objective of its study (the image distance first)"""
     params: Mapping
     method: str | None
     """the harness's method user attribute (None for E1)"""
@@ -72,6 +73,11 @@ class Run:
     cost: Mapping
     """the harness's totals (empty for E1)"""
     trajectories_artifact: str | None
+
+    @property
+    def value(self) -> float:
+        """The first objective's value: the image distance (E1: its study's one value)."""
+        return self.values[0]
 
 
 @dataclass(frozen=True)
@@ -123,7 +129,7 @@ def open_catalog(dbs: Sequence[str], urls: Sequence[str] = ()) -> Catalog:
 def complete_runs(ref: StudyRef) -> tuple[Run, ...]:
     trials = ref.storage.get_all_trials(ref.storage.get_study_id_from_name(ref.name), deepcopy=False,
                                         states=(TrialState.COMPLETE,))
-    return tuple(Run(study=ref.name, number=t.number, value=t.value, params=t.params,
+    return tuple(Run(study=ref.name, number=t.number, values=tuple(t.values), params=t.params,
                      method=t.user_attrs.get("method"), seed=t.user_attrs.get("seed"),
                      series=t.user_attrs.get("series", {}), cost=t.user_attrs.get("cost", {}),
                      trajectories_artifact=t.user_attrs.get("trajectories_artifact"))

@@ -17,7 +17,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from optuna.visualization import matplotlib as optuna_plots  # noqa: E402
 
-from reports.gather import BandFigure, CoverageFigure, Panel  # noqa: E402
+from reports.gather import BandFigure, CoverageFigure, Panel, ParetoFigure  # noqa: E402
 from reports.style import color, label, linestyle  # noqa: E402
 
 PANEL_SIZE = (4.6, 3.4)
@@ -114,6 +114,35 @@ def draw_coverage(data: CoverageFigure) -> Figure:
                Line2D([], [], color="0.3", marker="x", ls="", ms=8, mew=2)]
     _finish(fig, f"{data.env}: {what} xy of the evaluation episodes at epochs {' and '.join(map(str, data.epochs))} "
                  f"(one colour per episode)", proxies, ["trajectory", "start", "goal of the same colour's episode"])
+    return fig
+
+
+def draw_pareto(data: ParetoFigure) -> Figure:
+    """A panel per env: each study's trials faint, its Pareto front as markers joined by a step line (the
+    best distance reachable at each cost), the confirmation methods as points with std bars both ways."""
+    fig, axes = _grid(len(data.panels), min(2, len(data.panels)), panel_size=(6.4, 4.8))
+    handles: dict[str, object] = {}
+    for ax, panel in zip(axes, data.panels):
+        for front in panel.fronts:
+            c = color(front.key)
+            ax.scatter([p.cost for p in front.trials], [p.distance for p in front.trials], s=18, color=c, alpha=0.25,
+                       lw=0)
+            (line,) = ax.step([p.cost for p in front.front], [p.distance for p in front.front], where="post", color=c,
+                              lw=1.6, marker="o", ms=5)
+            handles.setdefault(f"{label(front.key)}: Pareto front", line)
+        for marker in panel.markers:
+            bars = ax.errorbar(marker.cost.mean, marker.distance.mean, xerr=marker.cost.std, yerr=marker.distance.std,
+                               fmt="D", ms=6, color=color(marker.key), mec="black", mew=0.6, capsize=3, lw=1)
+            handles.setdefault(f"{label(marker.key)} (confirmation runs)", bars)
+        ax.set_xscale("log")  # fixed counts span 100 to 6000 per epoch, each
+        trials = "\n".join(f"{label(f.key)}: {len(f.trials)}/{f.budget} trials, {len(f.front)} on the front"
+                            for f in panel.fronts)
+        ax.set_title(f"{panel.env}\n{trials}", fontsize=9)
+        ax.set_xlabel(panel.xlabel)
+        ax.set_ylabel(panel.ylabel)
+        ax.grid(alpha=0.3, which="both")
+    handles["every trial (faint)"] = Line2D([], [], color="0.5", alpha=0.4, marker="o", ls="", ms=5)
+    _finish(fig, data.title, list(handles.values()), list(handles))
     return fig
 
 

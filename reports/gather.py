@@ -9,12 +9,14 @@ trainer stores them.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Mapping
 
 import gymnasium as gym
 import numpy as np
 
 from experiments.elbo_diversity import ROBOT_VARIABLES
-from harness.definition import GIVEN, LIMITED_BASELINES, OPTUNA_BEST, PaperResult, count_scale, load
+from harness.definition import GIVEN, LIMITED_BASELINES, OPTUNA_BEST, TPE_METHODS, PaperResult, count_scale, load
+from harness.objective import OBJECTIVES, cost_value
 from reports.catalog import Catalog, Run, StudyRef, complete_runs, load_trajectories
 from rig.envs import CURRICULA, ENV_IDS
 
@@ -154,6 +156,62 @@ class SelectedTable:
     source: Source
 
 
+@dataclass(frozen=True)
+class Point:
+    """A COMPLETE trial of a multi-objective study, in objective space."""
+
+    number: int
+    distance: float
+    """its first value: the final image distance"""
+    cost: float
+    """its second value: the cost objective, in that objective's units"""
+    params: Mapping
+
+
+@dataclass(frozen=True)
+class Front:
+    """One multi-objective study's trials and their Pareto front."""
+
+    key: str
+    """the method of its trials (tpe-fixed, tpe-autotune); reports.style labels and colours it"""
+    study: str
+    budget: int
+    trials: tuple[Point, ...]
+    """every COMPLETE trial, by number"""
+    front: tuple[Point, ...]
+    """the non-dominated trials, by cost"""
+
+
+@dataclass(frozen=True)
+class Marker:
+    """A confirmation method's mean and std over its runs, in the same objective space."""
+
+    key: str
+    """the method"""
+    runs: int
+    distance: Stat
+    cost: Stat
+
+
+@dataclass(frozen=True)
+class ParetoPanel:
+    env: str
+    objective: str
+    """the cost objective (harness.objective.OBJECTIVES)"""
+    xlabel: str
+    ylabel: str
+    fronts: tuple[Front, ...]
+    markers: tuple[Marker, ...]
+    """the confirmation methods of `<env>-confirm-<profile>`, if any"""
+
+
+@dataclass(frozen=True)
+class ParetoFigure:
+    title: str
+    panels: tuple[ParetoPanel, ...]
+    source: Source
+
+
 # --- helpers ---------------------------------------------------------------------------------------
 
 def band(key: str, runs: list[Run], quantity: str) -> Band:
@@ -178,11 +236,18 @@ def _env_order(envs) -> list[str]:
     return [e for e in PAPER_ENVS if e in envs] + sorted(set(envs) - set(PAPER_ENVS))
 
 
-def _harness_studies(catalog: Catalog, profile: str, kind: str, curricula: bool) -> dict[str, list[StudyRef]]:
-    """Harness studies of `kind` at `profile` by env: the static envs, or the curricula."""
+def objectives(ref: StudyRef) -> tuple[str, ...]:
+    """What a harness study minimises (a plan stored before multi-objective studies: the distance)."""
+    return tuple(ref.plan.get("objectives", ("distance",)))
+
+
+def _harness_studies(catalog: Catalog, profile: str, kind: str, curricula: bool,
+                     multi: bool = False) -> dict[str, list[StudyRef]]:
+    """Harness studies of `kind` at `profile` by env: the static envs, or the curricula; single-objective
+    ones, or with `multi` the multi-objective ones."""
     found: dict[str, list[StudyRef]] = {}
     for ref in catalog.select(lambda s: s.plan is not None and s.plan["kind"] == kind and s.plan["profile"] == profile):
-        if (ref.plan["env"] in CURRICULA) == curricula:
+        if (ref.plan["env"] in CURRICULA) == curricula and (len(objectives(ref)) > 1) == multi:
             found.setdefault(ref.plan["env"], []).append(ref)
     return {env: found[env] for env in _env_order(found)}
 
@@ -305,6 +370,67 @@ def gather_tpe_studies(catalog: Catalog, profile: str) -> tuple[StudyRef, ...]:
         raise MissingData(f"no TPE study with a COMPLETE trial at profile {profile}; "
                           f"run `rig-autotune study --env ENV --profile {profile}`")
     return with_trials
+
+
+# --- beyond the paper: Pareto fronts of distance and cost ------------------------------------------------
+
+def non_dominated(points: tuple[Point, ...]) -> tuple[Point, ...]:
+    """The points no other point dominates (no worse in both objectives, better in one), by cost."""
+    def dominates(q: Point, p: Point) -> bool:
+        return q.cost <= p.cost and q.distance <= p.distance and (q.cost, q.distance) != (p.cost, p.distance)
+
+    return tuple(sorted((p for p in points if not any(dominates(q, p) for q in points)),
+                        key=lambda p: (p.cost, p.distance)))
+
+
+def cost_axis(objective: str, profile: str) -> str:
+    """The cost axis's label; counts say how the profile's relate to the paper's."""
+    if objective == "cost":
+        return f"{OBJECTIVES[objective]}\n(the {profile} profile's counts / {count_scale(profile):.3g})"
+    return f"{OBJECTIVES[objective]} per run"
+
+
+def gather_pareto(catalog: Catalog, profile: str) -> ParetoFigure:
+    """The Pareto fronts of each env's multi-objective studies (fixed counts and auto-tuning, one panel
+    per env and cost objective), with the confirmation methods' mean distance and cost as points."""
+    studies = _harness_studies(catalog, profile, "tpe", False, multi=True)
+    if not studies:
+        raise MissingData(f"no multi-objective study (`<env>-fixed-mo-cost-{profile}`) in the DBs; run "
+                          f"`rig-autotune study --env ENV --profile {profile} --objectives distance,cost`")
+    try:
+        confirms, notes = _confirm_runs(catalog, profile, ())
+    except MissingData as error:
+        confirms, notes = {}, [f"no confirmation runs drawn as points: {error}"]
+    panels, refs = [], []
+    for env, env_refs in studies.items():
+        for objective in dict.fromkeys(objectives(ref)[1] for ref in env_refs):
+            fronts = []
+            for ref in (r for r in env_refs if objectives(r)[1] == objective):
+                refs.append(ref)
+                points = tuple(Point(r.number, r.values[0], r.values[1], dict(r.params)) for r in complete_runs(ref))
+                if points:
+                    fronts.append(Front(TPE_METHODS[ref.plan["mode"]], ref.name, ref.plan["budget"], points,
+                                        non_dominated(points)))
+                else:
+                    notes.append(f"`{ref.name}` has no COMPLETE trial yet")
+            if not fronts:
+                continue
+            markers = ()
+            if env in confirms:
+                ref, runs = confirms[env]
+                refs.append(ref)
+                markers = tuple(Marker(m, len(rs), _stat([r.value for r in rs]),
+                                       _stat([cost_value(objective, r.cost, profile) for r in rs]))
+                                for m, rs in by_method(tuple(r for r in runs if r.cost)).items())
+            panels.append(ParetoPanel(env, objective, cost_axis(objective, profile),
+                                      f"{OBJECTIVES['distance']}\n(mean eval image distance, last "
+                                      f"{env_refs[0].plan['objective_epochs']} epochs)",
+                                      tuple(fronts), markers))
+    if not panels:
+        raise MissingData("; ".join(notes))
+    return ParetoFigure("Multi-objective TPE: Pareto fronts of image distance and cost, fixed counts and "
+                        "auto-tuning; confirmation runs as mean ± std", tuple(panels),
+                        _source(profile, list(dict.fromkeys(refs)), notes))
 
 
 # --- E3: coverage ----------------------------------------------------------------------------------

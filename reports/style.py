@@ -19,6 +19,8 @@ COLORS: dict[str, str] = {
     OPTUNA_BEST["fixed"]: "tab:blue",
     GIVEN["autotune"]: "tab:green",
     GIVEN["fixed"]: "tab:blue",
+    TPE_METHODS["autotune"]: "tab:green",
+    TPE_METHODS["fixed"]: "tab:blue",
     "limited-exploration": "tab:orange",
     "limited-buffer": "tab:red",
     "limited-updates": "tab:purple",

@@ -62,3 +62,9 @@ def test_make_takes_its_variables_from_the_command_line_only():
 def test_make_shows_no_storage_password():
     shown = make_dry_run("study", "STORAGE=postgresql://rig:secret@127.0.0.1/rig")
     assert "rig-autotune study" in shown and "secret" not in shown
+
+
+def test_make_hands_objectives_to_study_and_confirm():
+    for target in ("study", "confirm"):
+        assert "--objectives 'distance,cost'" in make_dry_run(target, "OBJECTIVES=distance,cost")
+        assert "--objectives" not in make_dry_run(target)  # the default: the single-objective studies

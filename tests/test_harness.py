@@ -116,11 +116,12 @@ def test_rerunning_the_same_command_adds_and_changes_nothing(smoke):
     assert [snapshot(study_of(smoke["url"], name)) for name in NAMES] == before
 
 
-def test_optuna_dashboard_serves_the_studies(smoke):
+def served(db, names) -> dict[str, dict]:
+    """What optuna-dashboard, started by `rig-autotune dashboard` on `db`, serves of each study: its detail JSON."""
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
-    server = subprocess.Popen([*COMMAND, "dashboard", "--db", str(smoke["db"]), "--port", str(port)],
+    server = subprocess.Popen([*COMMAND, "dashboard", "--db", str(db), "--port", str(port)],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
     try:
         summaries = None
@@ -133,15 +134,21 @@ def test_optuna_dashboard_serves_the_studies(smoke):
                 time.sleep(0.5)
         assert summaries is not None, "optuna-dashboard did not answer"
         ids = {s["study_name"]: s["study_id"] for s in summaries}
-        for name in NAMES:
+        details = {}
+        for name in names:
             with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/studies/{ids[name]}?after=0", timeout=30) as r:
-                served = json.load(r)["trials"]
-            stored = study_of(smoke["url"], name).get_trials()
-            assert [(t["number"], t["state"], t["values"]) for t in served] == \
-                   [(t.number, "Complete", t.values) for t in stored]
+                details[name] = json.load(r)
+        return details
     finally:
         server.terminate()
         server.wait(30)
+
+
+def test_optuna_dashboard_serves_the_studies(smoke):
+    for name, detail in served(smoke["db"], NAMES).items():
+        stored = study_of(smoke["url"], name).get_trials()
+        assert [(t["number"], t["state"], t["values"]) for t in detail["trials"]] == \
+               [(t.number, "Complete", t.values) for t in stored]
 
 
 def test_confirm_runs_the_best_values_and_the_baselines_per_seed(smoke):
@@ -176,6 +183,54 @@ def test_confirm_rerun_while_runs_still_wait_adds_and_changes_nothing(smoke, tmp
     before = snapshot(study_of(sqlite_url(db), name))
     assert prepare_confirm(target, load("nowall"), "smoke", 1, 30) == name
     assert snapshot(study_of(sqlite_url(db), name)) == before
+
+
+MO_NAMES = ["nowall-fixed-mo-cost-smoke", "nowall-autotune-mo-cost-smoke"]
+
+
+def test_a_multi_objective_study_minimises_distance_and_cost_in_studies_of_its_own(tmp_path):
+    db, url = tmp_path / "mo.db", sqlite_url(tmp_path / "mo.db")
+    args = ["study", "--env", "nowall", "--profile", "smoke", "--trials", 3, "--workers", 2,
+            "--objectives", "distance,cost", "--db", db]
+    result = cli(*args)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert optuna.get_all_study_names(url) == MO_NAMES  # never the single-objective studies' names
+    for name in MO_NAMES:
+        study = study_of(url, name)
+        assert study.directions == [optuna.study.StudyDirection.MINIMIZE] * 2
+        assert study.metric_names == ["final image distance", "SAC gradient updates + env steps (paper units)"]
+        assert study.user_attrs["plan"]["objectives"] == ["distance", "cost"]
+        trials = study.get_trials()
+        assert len(trials) == 3 and all(t.state == TrialState.COMPLETE for t in trials)
+        for t in trials:
+            series, cost = t.user_attrs["series"], t.user_attrs["cost"]
+            assert t.values[0] == pytest.approx(np.mean(series["image_distance"][-3:]))
+            # the paper's units: smoke's counts are the paper's / 60
+            assert t.values[1] == pytest.approx((sum(series["n_theta"]) + sum(series["n_e"])) * 60)
+            assert t.intermediate_values == {}  # Optuna has no intermediate values for several objectives
+        front = study.best_trials
+        assert front and all(not (o.values[0] <= t.values[0] and o.values[1] <= t.values[1] and o.values != t.values)
+                             for t in front for o in trials)
+        assert f"{name}: 3/3 done, 0 failed, Pareto front of {len(front)} trials" in result.stderr
+    before = [snapshot(study_of(url, name)) for name in MO_NAMES]
+    again = cli(*args)
+    assert again.returncode == 0 and "joined" not in again.stderr
+    refused = cli("confirm", "--profile", "smoke", "--objectives", "distance,cost", "--db", db, timeout=60)
+    assert refused.returncode == 2 and len(refused.stderr.strip().splitlines()) == 1
+    assert "a multi-objective study has a Pareto front" in refused.stderr
+    assert [snapshot(study_of(url, name)) for name in MO_NAMES] == before
+    # optuna-dashboard sees two minimised objectives, their names and the front
+    for name, detail in served(db, MO_NAMES).items():
+        assert detail["directions"] == ["minimize", "minimize"]
+        assert detail["objective_names"] == study_of(url, name).metric_names
+        assert sorted(t["number"] for t in detail["best_trials"]) == \
+               sorted(t.number for t in study_of(url, name).best_trials)
+    # CPU seconds instead: another study again
+    cpu = cli("study", "--env", "nowall", "--profile", "smoke", "--mode", "autotune", "--trials", 1, "--workers", 1,
+              "--objectives", "distance,cpu", "--db", db)
+    assert cpu.returncode == 0, cpu.stderr[-3000:]
+    [trial] = study_of(url, "nowall-autotune-mo-cpu-smoke").get_trials()
+    assert trial.values[1] == trial.user_attrs["cost"]["cpu_s"] > 0
 
 
 def test_a_worker_killed_mid_trial_is_retried_and_the_budget_still_met(tmp_path):
@@ -299,6 +354,9 @@ def _other_sqlite(path):
     (["study", "--env", "nosuch", "--db", "{tmp}/a.db"], None, "unknown env 'nosuch'"),
     (["study", "--env", "multicolor", "--db", "{tmp}/a.db"], None, "no study definition for env 'multicolor'"),
     (["study", "--trials", "0", "--db", "{tmp}/a.db"], None, "argument --trials: must be >= 1, got 0"),
+    (["study", "--objectives", "foo", "--db", "{tmp}/a.db"], None, "--objectives 'foo': choose distance, or"),
+    (["study", "--objectives", "cost,distance", "--db", "{tmp}/a.db"], None, "--objectives 'cost,distance'"),
+    (["study", "--objectives", "distance,cost,cpu", "--db", "{tmp}/a.db"], None, "--objectives 'distance,cost,cpu'"),
     (["study", "--db", "{tmp}/folder"], lambda p: p.mkdir(), "is a directory"),
     (["study", "--db", "{tmp}/folder"], _not_sqlite, "is not a SQLite database"),
     (["study", "--db", "{tmp}/folder"], _other_sqlite, "is a SQLite database but not an Optuna storage"),
