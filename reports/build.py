@@ -313,22 +313,22 @@ def pareto_markdown(data: ParetoFigure) -> str:
 
 def pareto_section(catalog: Catalog, profile: str, out: Path) -> list[Section]:
     title = "Pareto fronts of image distance and cost (beyond the paper)"
-    reproduces = "no paper figure: multi-objective TPE (`make study OBJECTIVES=distance,cost`)"
+    reproduces = "no paper figure; multi-objective TPE, beyond the paper"
     try:
         data = gather_pareto(catalog, profile)
     except MissingData as error:
         return [_missing(title, reproduces, error)]
     files = _save(draw_pareto(data), out, "pareto")
-    runs = [f"{p.env} — " + "; ".join([f"{label(f.key)} ({len(f.trials)} trials, {len(f.front)} on the front)"
-                                       for f in p.fronts] + [f"{label(m.key)} ({m.runs})" for m in p.markers])
+    runs = [f"{p.env} — " + "; ".join([f"{label(f.key)} ({len(f.trials)}/{f.budget} trials, {len(f.front)} on "
+                                       f"the front)" for f in p.fronts] + [f"{label(m.key)} ({m.runs})" for m in p.markers])
             for p in data.panels]
-    text = (f"Beyond the paper ({reproduces}). Each study minimises the final image distance (the single-objective "
-            f"studies' objective) and a cost: the run's SAC gradient updates + exploration env steps (warm-up and "
-            f"evaluation excluded) in the paper's units, i.e. the profile's counts / {count_scale(profile):.3g} "
-            f"(`OBJECTIVES=distance,cost`), or its CPU seconds (`distance,cpu`). A front's step line is the least "
-            f"distance found up to each cost; lower left is better. The confirmation runs (their own seeds) are "
-            f"each method's mean ± std.\n\n{_provenance(data.source, runs)}\n\n{_image(files, title)}\n"
-            f"{pareto_markdown(data)}")
+    text = (f"No paper figure: multi-objective TPE (`make study OBJECTIVES=distance,cost`), beyond the paper. Each "
+            f"study minimises the final image distance (the single-objective studies' objective) and a cost: the "
+            f"run's SAC gradient updates + exploration env steps (warm-up and evaluation excluded) in the paper's "
+            f"units, i.e. the profile's counts / {count_scale(profile):.3g} (`OBJECTIVES=distance,cost`), or its "
+            f"CPU seconds (`distance,cpu`). A front's step line is the least distance found up to each cost; lower "
+            f"left is better. The confirmation runs (their own seeds) are each method's mean ± std.\n\n"
+            f"{_provenance(data.source, runs)}\n\n{_image(files, title)}\n{pareto_markdown(data)}")
     return [Section(title, text, files)]
 
 

@@ -147,7 +147,9 @@ def draw_pareto(data: ParetoFigure) -> Figure:
 
 
 def _optuna_figure(plot, study: optuna.Study, title: str, size: tuple[float, float]):
-    with warnings.catch_warnings():  # Optuna marks its matplotlib plots experimental
+    # Optuna marks its matplotlib plots experimental, and sets the ggplot style for the whole process: the
+    # rc context takes it back, or every figure drawn after this one would be in it.
+    with warnings.catch_warnings(), plt.rc_context():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         ax = plot(study)
     for loc in ("left", "center"):  # Optuna's own title sits on the left; one title only
