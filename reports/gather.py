@@ -384,7 +384,7 @@ def non_dominated(points: tuple[Point, ...]) -> tuple[Point, ...]:
 
 
 def cost_axis(objective: str, profile: str) -> str:
-    """The cost axis's label; counts say how the profile's relate to the paper's."""
+    """The cost axis's label; for the counts, how the profile's relate to the paper's units."""
     if objective == "cost":
         return f"{OBJECTIVES[objective]}\n(the {profile} profile's counts / {count_scale(profile):.3g})"
     return f"{OBJECTIVES[objective]} per run"
