@@ -9,6 +9,7 @@ VAE update, so rewards r = -||z(s') - z_g|| are recomputed from current latents 
 
 from __future__ import annotations
 
+import json
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -59,6 +60,15 @@ class _Fifo:
     def view(self) -> torch.Tensor:
         """The live rows; position p holds absolute index base + p."""
         return self._data[self._start:self._end]
+
+    def state_dict(self) -> dict:
+        return {"rows": self.view().clone(), "base": self.base}
+
+    def load_state_dict(self, state: dict) -> None:
+        if state["rows"].shape[1:] != self._data.shape[1:]:
+            raise ValueError(f"stored rows of shape {tuple(state['rows'].shape[1:])}, not {tuple(self._data.shape[1:])}")
+        self._data = state["rows"].to(self._data.device, self._data.dtype).clone()
+        self._start, self._end, self.base = 0, len(self._data), int(state["base"])
 
 
 @dataclass(frozen=True)
@@ -129,6 +139,24 @@ class LatentReplayBuffer:
         self.episode_last.append(np.full(steps, first + steps - 1))
         self._trajectories.append((steps + 1, steps))
         self._trim()
+
+    def state_dict(self) -> dict:
+        """Capacity, stored rows, bookkeeping and the draw stream's state: tensors and plain values only."""
+        return {"capacity": self.capacity, "rng": json.dumps(self.rng.bit_generator.state),
+                "trajectories": torch.tensor(list(self._trajectories), dtype=torch.int64).reshape(-1, 2),
+                **{name: fifo.state_dict() for name, fifo in self._fifos().items()}}
+
+    def load_state_dict(self, state: dict) -> None:
+        """The buffer as `state_dict` saw it; its shapes must match this buffer's."""
+        self.capacity = int(state["capacity"])
+        self.rng.bit_generator.state = json.loads(state["rng"])
+        self._trajectories = deque((int(f), int(s)) for f, s in state["trajectories"].tolist())
+        for name, fifo in self._fifos().items():
+            fifo.load_state_dict(state[name])
+
+    def _fifos(self) -> dict[str, _Fifo]:
+        return {"frames": self.frames, "latents": self.latents, "actions": self.actions, "goals": self.goals,
+                "terminal": self.terminal, "next_frame": self.next_frame, "episode_last": self.episode_last}
 
     def set_capacity(self, capacity: int) -> None:
         """N_b: growing drops nothing; shrinking drops the oldest whole trajectories."""

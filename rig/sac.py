@@ -112,6 +112,21 @@ class SAC:
         self._q_params = list(self.q.parameters())
         self._q_target_params = list(self.q_target.parameters())
 
+    def state_dict(self) -> dict:
+        """Networks, temperature and the three optimisers' states."""
+        return {"policy": self.policy.state_dict(), "q": self.q.state_dict(), "q_target": self.q_target.state_dict(),
+                "log_alpha": self.log_alpha.detach().clone(), "policy_optimizer": self.policy_optimizer.state_dict(),
+                "q_optimizer": self.q_optimizer.state_dict(), "alpha_optimizer": self.alpha_optimizer.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        """In place, so the parameter lists the optimisers and the Polyak step hold stay valid."""
+        for name in ("policy", "q", "q_target"):
+            getattr(self, name).load_state_dict(state[name])
+        with torch.no_grad():
+            self.log_alpha.copy_(state["log_alpha"])
+        for name in ("policy_optimizer", "q_optimizer", "alpha_optimizer"):
+            getattr(self, name).load_state_dict(state[name])
+
     def _precision(self):
         """bfloat16 matrix products in the hidden layers (output layers, losses, weights, gradients and
         Adam stay float32): several times faster on CPUs with AMX or AVX-512 BF16, and on GPUs."""

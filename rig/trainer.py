@@ -9,9 +9,11 @@ frame and the held-out -beta-ELBO. The callback sees every epoch; it may raise t
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable
 
 import gymnasium as gym
@@ -20,6 +22,7 @@ import torch
 
 from rig.autotune import Counts, epoch_counts
 from rig.buffer import LatentReplayBuffer
+from rig.checkpoint import CheckpointError, TrainerState, one_line, save
 from rig.config import TrainConfig
 from rig.device import frames_device
 from rig.envs import env_schedule, make_env
@@ -134,66 +137,182 @@ def pretrain(config: TrainConfig) -> ElboTerms:
     return setup.pretrain
 
 
-def train(config: TrainConfig, callback: Callback | None = None) -> TrainResult:
-    schedule = dict(env_schedule(config.env, config.curriculum_scale))
-    env_name = schedule[0]
-    setup = _start(config, env_name)
-    env, eval_env, vae_trainer, goal_rng = setup.env, setup.eval_env, setup.vae_trainer, setup.goal_rng
-    vae = vae_trainer.vae
-    action_dim = int(np.prod(env.action_space.shape))
-    sac = SAC(config.latent_dim, action_dim, config.hidden_sizes, policy_lr=config.policy_lr, q_lr=config.q_lr,
-              alpha_lr=config.alpha_lr, gamma=config.gamma, tau=config.tau, bf16=config.sac_bf16,
-              device=config.device)
-    counts = epoch_counts(config, None)
-    buffer = LatentReplayBuffer(counts.n_b, IMAGE_SHAPE[1:] + IMAGE_SHAPE[:1], action_dim, config.latent_dim,
-                                setup.buffer_rng, config.device, frames_device(config))
-    _explore(env, vae, sac, buffer, config.warmup_steps, goal_rng)
+RESUMABLE = frozenset({"epochs", "threads", "n_e", "n_b", "n_theta", "xi"})
+"""the config fields in which a resumed run may differ from the one that saved the state: its length,
+its threads, and the counts from the next epoch on (population-based training changes them)"""
 
-    history: list[EpochStats] = []
-    env_steps = grad_updates = 0
-    neg_elbo: float | None = None
-    for epoch in range(config.epochs):
+
+def train(config: TrainConfig, callback: Callback | None = None, checkpoint: Path | None = None,
+          resume: TrainerState | None = None) -> TrainResult:
+    """The run of `config`. `checkpoint`: a file that the whole state is saved to after every epoch (before
+    the callback sees it, so an epoch done is never lost). `resume`: such a state to continue from, with the
+    same streams, as if the run had not stopped: its epochs open the result; the callback sees the epochs
+    run now."""
+    schedule = env_schedule(config.env, config.curriculum_scale)
+    run = _resumed(config, schedule, resume) if resume is not None else _fresh(config, schedule)
+    stage_of = dict(schedule)
+    for epoch in range(len(run.history), config.epochs):
         start = time.perf_counter()
-        if epoch in schedule and schedule[epoch] != env_name:  # a curriculum switch, unannounced
-            env_name = schedule[epoch]
-            env.close()
-            eval_env.close()
-            env, eval_env = _make_envs(env_name, config, stage=list(schedule).index(epoch))
-            if env.action_space.shape != (action_dim,):
-                raise ValueError(f"curriculum stage {env_name} has actions {env.action_space.shape}, not ({action_dim},)")
+        if epoch in stage_of and stage_of[epoch] != run.env_name:  # a curriculum switch, unannounced
+            run.switch(stage_of[epoch], list(stage_of).index(epoch))
+        neg_elbo = run.history[-1].neg_elbo if run.history else None
+        env_steps, grad_updates = (run.history[-1].env_steps, run.history[-1].grad_updates) if run.history else (0, 0)
         counts = epoch_counts(config, neg_elbo)
-        buffer.set_capacity(counts.n_b)
-        _explore(env, vae, sac, buffer, counts.n_e, goal_rng)
+        run.buffer.set_capacity(counts.n_b)
+        _explore(run.env, run.vae, run.sac, run.buffer, counts.n_e, run.goal_rng)
         env_steps += counts.n_e
         explored = time.perf_counter()
 
-        losses = _update_policy(sac, buffer, counts, config, epoch)
+        losses = _update_policy(run.sac, run.buffer, counts, config, epoch)
         grad_updates += counts.n_theta
         updated = time.perf_counter()
 
-        evaluation = _evaluate(eval_env, vae, sac, config.eval_episodes, config.max_path_length)
+        evaluation = _evaluate(run.eval_env, run.vae, run.sac, config.eval_episodes, config.max_path_length)
         evaluated = time.perf_counter()
 
-        elbo = _finetune_vae(vae_trainer, buffer, config, epoch)
-        neg_elbo = elbo.neg_elbo
+        elbo = _finetune_vae(run.vae_trainer, run.buffer, config, epoch)
         done = time.perf_counter()
 
         stats = EpochStats(
-            epoch=epoch, env=env_name, n_e=counts.n_e, n_b=counts.n_b, n_theta=counts.n_theta,
+            epoch=epoch, env=run.env_name, n_e=counts.n_e, n_b=counts.n_b, n_theta=counts.n_theta,
             neg_elbo=elbo.neg_elbo, kl=elbo.kl, recon=elbo.recon, sse=elbo.sse,
             neg_elbo_reference=elbo.neg_elbo_in("reference"), neg_elbo_per_image=elbo.neg_elbo_in("per-image"),
             **evaluation.summary(),
-            env_steps=env_steps, grad_updates=grad_updates, buffer_size=len(buffer), buffer_bytes=buffer.nbytes,
+            env_steps=env_steps, grad_updates=grad_updates, buffer_size=len(run.buffer),
+            buffer_bytes=run.buffer.nbytes,
             **losses, explore_s=explored - start, update_s=updated - explored, eval_s=evaluated - updated,
             vae_s=done - evaluated, wall_s=done - start,
             positions=evaluation.positions, goal_positions=evaluation.goal_positions,
         )
-        history.append(stats)
+        run.history.append(stats)
+        if checkpoint is not None:
+            save(run.state(), checkpoint)
         if callback is not None:
             callback(stats)
-    env.close()
-    eval_env.close()
-    return TrainResult(config=config, pretrain=setup.pretrain, epochs=tuple(history))
+    run.close()
+    return TrainResult(config=config, pretrain=run.pretrain, epochs=tuple(run.history))
+
+
+@dataclass
+class _Run:
+    """A run between epochs: what its next epoch changes, and the epochs it has done."""
+
+    config: TrainConfig
+    action_dim: int
+    env_name: str
+    env: gym.Env
+    eval_env: gym.Env
+    vae_trainer: VAETrainer
+    sac: SAC
+    buffer: LatentReplayBuffer
+    goal_rng: np.random.Generator
+    pretrain: ElboTerms
+    history: list[EpochStats]
+
+    @property
+    def vae(self) -> ConvVAE:
+        return self.vae_trainer.vae
+
+    def switch(self, env_name: str, stage: int) -> None:
+        self.close()
+        self.env_name = env_name
+        self.env, self.eval_env = _make_envs(env_name, self.config, stage)
+        if self.env.action_space.shape != (self.action_dim,):
+            raise ValueError(f"curriculum stage {env_name} has actions {self.env.action_space.shape}, "
+                             f"not ({self.action_dim},)")
+
+    def close(self) -> None:
+        self.env.close()
+        self.eval_env.close()
+
+    def state(self) -> TrainerState:
+        # Every epoch begins with env.reset(), so an env's generator is all of its state that carries over.
+        rng = {"torch": torch.get_rng_state(), "goal": _generator_state(self.goal_rng),
+               "env": _generator_state(self.env.unwrapped.np_random),
+               "eval_env": _generator_state(self.eval_env.unwrapped.np_random)}
+        if self.sac.device.type == "cuda":
+            rng["cuda"] = torch.cuda.get_rng_state(self.sac.device)
+        history = [{**stats.row(), "positions": torch.from_numpy(stats.positions.copy()),
+                    "goal_positions": torch.from_numpy(stats.goal_positions.copy())} for stats in self.history]
+        return TrainerState(config=dataclasses.asdict(self.config), pretrain=dataclasses.asdict(self.pretrain),
+                            history=history, vae=self.vae_trainer.state_dict(), sac=self.sac.state_dict(),
+                            buffer=self.buffer.state_dict(), rng=rng)
+
+
+def _new_sac(config: TrainConfig, action_dim: int) -> SAC:
+    return SAC(config.latent_dim, action_dim, config.hidden_sizes, policy_lr=config.policy_lr, q_lr=config.q_lr,
+               alpha_lr=config.alpha_lr, gamma=config.gamma, tau=config.tau, bf16=config.sac_bf16,
+               device=config.device)
+
+
+def _new_buffer(config: TrainConfig, action_dim: int, rng: np.random.Generator) -> LatentReplayBuffer:
+    return LatentReplayBuffer(epoch_counts(config, None).n_b, IMAGE_SHAPE[1:] + IMAGE_SHAPE[:1], action_dim,
+                              config.latent_dim, rng, config.device, frames_device(config))
+
+
+def _fresh(config: TrainConfig, schedule: tuple[tuple[int, str], ...]) -> _Run:
+    """Pretraining and warm-up: the run before its first epoch."""
+    env_name = schedule[0][1]
+    setup = _start(config, env_name)
+    action_dim = int(np.prod(setup.env.action_space.shape))
+    run = _Run(config=config, action_dim=action_dim, env_name=env_name, env=setup.env, eval_env=setup.eval_env,
+               vae_trainer=setup.vae_trainer, sac=_new_sac(config, action_dim),
+               buffer=_new_buffer(config, action_dim, setup.buffer_rng), goal_rng=setup.goal_rng,
+               pretrain=setup.pretrain, history=[])
+    _explore(run.env, run.vae, run.sac, run.buffer, config.warmup_steps, run.goal_rng)
+    return run
+
+
+def _resumed(config: TrainConfig, schedule: tuple[tuple[int, str], ...], state: TrainerState) -> _Run:
+    """The run that saved `state`, rebuilt; CheckpointError with one line if `state` does not fit `config`."""
+    saved = dataclasses.asdict(config)
+    differences = [f"{name} {state.config.get(name)!r}, not {value!r}" for name, value in saved.items()
+                   if name not in RESUMABLE and state.config.get(name) != value]
+    if differences:
+        raise CheckpointError(f"the checkpoint was saved by a run with other settings: {'; '.join(differences)}")
+    if not 1 <= state.epochs_done <= config.epochs:
+        raise CheckpointError(f"the checkpoint holds {state.epochs_done} epochs; this run has {config.epochs}")
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    last = state.epochs_done - 1
+    stage = max(i for i, (first, _) in enumerate(schedule) if first <= last)
+    env_name = schedule[stage][1]
+    env, eval_env = _make_envs(env_name, config, stage)
+    try:
+        action_dim = int(np.prod(env.action_space.shape))
+        vae_trainer = VAETrainer(ConvVAE(config.latent_dim).to(config.device), config.beta, config.vae_lr,
+                                 config.elbo_convention)
+        vae_trainer.load_state_dict(state.vae)
+        sac = _new_sac(config, action_dim)
+        sac.load_state_dict(state.sac)
+        buffer = _new_buffer(config, action_dim, np.random.default_rng())
+        buffer.load_state_dict(state.buffer)
+        goal_rng = np.random.default_rng()
+        for generator, name in ((goal_rng, "goal"), (env.unwrapped.np_random, "env"),
+                                (eval_env.unwrapped.np_random, "eval_env")):
+            generator.bit_generator.state = json.loads(state.rng[name])
+        history = epochs_of(state)
+        pretrain_terms = ElboTerms(**state.pretrain)
+        # Last: building the networks above drew from torch's generator.
+        torch.set_rng_state(state.rng["torch"])
+        if sac.device.type == "cuda":
+            torch.cuda.set_rng_state(state.rng["cuda"], sac.device)
+    except (KeyError, TypeError, ValueError, RuntimeError) as error:  # RuntimeError: a state dict of other shapes
+        env.close()
+        eval_env.close()
+        raise CheckpointError(f"the checkpoint does not fit this run: {one_line(error)}") from None
+    return _Run(config=config, action_dim=action_dim, env_name=env_name, env=env, eval_env=eval_env, vae_trainer=vae_trainer, sac=sac,
+                buffer=buffer, goal_rng=goal_rng, pretrain=pretrain_terms, history=history)
+
+
+def epochs_of(state: TrainerState) -> list[EpochStats]:
+    """The epochs a state holds, as the run that saved it saw them."""
+    return [EpochStats(**{**row, "positions": row["positions"].numpy(), "goal_positions": row["goal_positions"].numpy()})
+            for row in state.history]
+
+
+def _generator_state(generator: np.random.Generator) -> str:
+    return json.dumps(generator.bit_generator.state)
 
 
 def _make_envs(name: str, config: TrainConfig, stage: int) -> tuple[gym.Env, gym.Env]:

@@ -141,6 +141,13 @@ class VAETrainer:
         self.vae, self.beta, self.convention = vae, beta, CONVENTIONS[convention]
         self.optimizer = torch.optim.Adam(vae.parameters(), lr=lr, fused=True)
 
+    def state_dict(self) -> dict:
+        return {"vae": self.vae.state_dict(), "optimizer": self.optimizer.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.vae.load_state_dict(state["vae"])
+        self.optimizer.load_state_dict(state["optimizer"])
+
     def train_step(self, frames: np.ndarray | torch.Tensor, pretraining: bool = False) -> float:
         """One Adam step on a batch; returns its L (with the pretraining or the online weight)."""
         self.vae.train()

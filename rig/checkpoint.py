@@ -1,0 +1,81 @@
+"""A run's whole state at the end of an epoch (`TrainerState`) and its file (`save`, `load`).
+
+The file is `torch.save` of tensors and plain values only (dicts, lists, strings, numbers; numpy
+generator states as JSON text), so it loads with `torch.load(weights_only=True)`: reading a checkpoint
+never runs code from it. It is written whole to a temporary file beside its place and renamed there,
+so a run killed mid-write (kill -9 included) leaves the previous checkpoint, never half of one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+FORMAT = 1
+"""the layout of the file; a file of another layout is refused"""
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be read, or that another run's settings wrote; the message is one line."""
+
+
+@dataclass(frozen=True)
+class TrainerState:
+    """What a run needs to continue after its last finished epoch exactly as if it had not stopped."""
+
+    config: dict
+    """the TrainConfig of the run that saved it (dataclasses.asdict)"""
+    pretrain: dict
+    """the ElboTerms of the pretrained VAE"""
+    history: list[dict]
+    """per finished epoch: EpochStats.row() with its positions and goal_positions as tensors"""
+    vae: dict
+    """VAETrainer.state_dict(): the VAE and its Adam"""
+    sac: dict
+    """SAC.state_dict(): policy, twin Q, target Q, temperature and their three Adams"""
+    buffer: dict
+    """LatentReplayBuffer.state_dict(): transitions, bookkeeping and its draw stream"""
+    rng: dict
+    """torch's generator (and the CUDA device's), the goal stream's and both envs' numpy generators (JSON)"""
+
+    @property
+    def epochs_done(self) -> int:
+        return len(self.history)
+
+
+def save(state: TrainerState, path: Path) -> None:
+    """Writes `state` to `path` atomically (a temporary file in the same folder, then os.replace)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with tmp.open("wb") as handle:
+            torch.save({"format": FORMAT, **dataclasses.asdict(state)}, handle)
+            handle.flush()
+            os.fsync(handle.fileno())  # on disk before the rename, so a power cut cannot leave an empty file
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def load(path: Path) -> TrainerState:
+    """The state in `path`, tensors on the CPU; CheckpointError with one line if it cannot be read."""
+    try:
+        stored = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # truncated, not a zip, a pickle that weights_only refuses, unreadable, ...
+        raise CheckpointError(f"checkpoint {str(path)!r} cannot be read: {one_line(error)}") from None
+    fields = {f.name for f in dataclasses.fields(TrainerState)}
+    if not isinstance(stored, dict) or stored.get("format") != FORMAT or set(stored) != fields | {"format"}:
+        raise CheckpointError(f"checkpoint {str(path)!r} is not a rig checkpoint of format {FORMAT}")
+    del stored["format"]
+    return TrainerState(**stored)
+
+
+def one_line(error: BaseException) -> str:
+    """The error's type and the first line of its message."""
+    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+    return f"{type(error).__name__}: {lines[0]}" if lines else type(error).__name__
