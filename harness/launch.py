@@ -45,7 +45,7 @@ def default_threads(workers: int) -> int:
 
 
 def run_workers(target: StorageTarget, names: list[str], workers: int, threads: int,
-                devices: list[worker_devices.WorkerDevice] | None = None) -> int:
+                devices: list[worker_devices.WorkerDevice] | None = None, keep_checkpoints: bool = False) -> int:
     """Runs `workers` worker processes on the studies until all are done, worker i on devices[i] (default:
     the CPU); the exit code: 0 when every study reached its budget, 1 when not, 128 + the signal after
     Ctrl-C (130), SIGTERM or SIGHUP."""
@@ -60,7 +60,7 @@ def run_workers(target: StorageTarget, names: list[str], workers: int, threads: 
     print(f"{workers} workers x {threads} thread(s) {worker_devices.describe(devices)} on {target.shown}",
           file=sys.stderr)
     started = datetime.now()
-    pool = _Pool(target, names, threads, devices)
+    pool = _Pool(target, names, threads, devices, keep_checkpoints)
     progress = _Progress(studies, plans, workers)
     try:
         with _stop_signals():
@@ -113,10 +113,11 @@ class _Pool:
     is started again while the studies are unfinished, up to RESPAWNS times per worker."""
 
     def __init__(self, target: StorageTarget, names: list[str], threads: int,
-                 devices: list[worker_devices.WorkerDevice]):
+                 devices: list[worker_devices.WorkerDevice], keep_checkpoints: bool):
         self._command = [sys.executable, "-m", "harness.worker", "--artifacts", str(target.artifacts),
                          "--threads", str(threads), "--parent", str(os.getpid())] + \
-                        [arg for name in names for arg in ("--study", name)]
+                        [arg for name in names for arg in ("--study", name)] + \
+                        (["--keep-checkpoints"] if keep_checkpoints else [])
         # The URL in the environment, not in argv: a password there would show in every user's `ps`.
         self._env = {**os.environ, STORAGE_VAR: target.url, **{var: str(threads) for var in THREAD_VARS}}
         self._devices = devices

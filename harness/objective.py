@@ -9,6 +9,9 @@ elbo_convention (the units of its -ELBO), worker (host:pid), series (a list per 
 entry per epoch), cost (totals), and after an exception its error (the worker records it, whatever
 raised); as intermediate values the image distance of every epoch; as an artifact the
 evaluation trajectories (`trajectories.npz`, id in the user attribute trajectories_artifact).
+A retried trial (its worker died, or was interrupted) resumes from the checkpoint its earlier attempt
+saved after its last epoch; its series is then the whole run's, and resumed_from_epoch says where this
+attempt began (0: from the start). Its cost's wall_s and cpu_s count this attempt only.
 """
 
 from __future__ import annotations
@@ -27,7 +30,8 @@ from optuna.artifacts import FileSystemArtifactStore, upload_artifact
 from harness.definition import TPE_METHODS, Counts, scaled_counts
 from harness.plan import StudyPlan
 from rig.config import TrainConfig, make_config
-from rig.trainer import EpochStats, train
+from rig.checkpoint import TrainerState
+from rig.trainer import EpochStats, epochs_of, train
 
 TRAJECTORIES = "trajectories.npz"
 
@@ -53,19 +57,25 @@ def _configure(trial: optuna.Trial, plan: StudyPlan, threads: int, device: str) 
 
 
 def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifactStore, threads: int,
-              device: str = "cpu") -> float:
+              device: str = "cpu", checkpoint: Path | None = None, resume: TrainerState | None = None) -> float:
+    """`checkpoint`: the file the run's state is saved to after every epoch; `resume`: the state an earlier
+    attempt of this trial saved, whose epochs open the recorded series (user attribute resumed_from_epoch:
+    the first epoch this attempt trains)."""
     config = _configure(trial, plan, threads, device)
     trial.set_user_attr("config", dataclasses.asdict(config))
     trial.set_user_attr("elbo_convention", config.elbo_convention)  # the units of every L the trial records
     trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
-    recorder = _Recorder(trial)
+    trial.set_user_attr("resumed_from_epoch", resume.epochs_done if resume else 0)
+    recorder = Recorder(trial)
+    for stats in epochs_of(resume) if resume else ():
+        recorder(stats)
     wall, cpu = time.perf_counter(), time.process_time()
 
     def save():
         recorder.save(artifacts, wall_s=time.perf_counter() - wall, cpu_s=time.process_time() - cpu)
 
     try:
-        train(config, recorder)
+        train(config, recorder, checkpoint, resume)
     except Exception:  # pruned, NaN, out of memory, ...: the epochs done are kept; the worker records why
         save()
         raise
@@ -78,7 +88,7 @@ def objective(image_distances: list[float], last: int) -> float:
     return float(np.mean(image_distances[-last:]))
 
 
-class _Recorder:
+class Recorder:
     """The trainer callback: intermediate values every epoch, the rest when the trial ends."""
 
     def __init__(self, trial: optuna.Trial):

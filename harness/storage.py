@@ -108,6 +108,12 @@ class StorageTarget:
         self.artifacts.mkdir(parents=True, exist_ok=True)
         return FileSystemArtifactStore(str(self.artifacts))
 
+    @property
+    def checkpoints(self) -> Path:
+        """Folder of the running trials' checkpoints, `<study>/trial-<number>.pt`: inside the artifact
+        folder, so that workers on other machines that share it resume each other's trials."""
+        return self.artifacts / "checkpoints"
+
     def check_artifacts(self) -> None:
         check_writable(self.artifacts, "the artifact folder")
 

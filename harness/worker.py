@@ -11,6 +11,11 @@ requeues it (same parameters and seed) as WAITING, which the next claim takes fi
 before the first heartbeat leaves a trial Optuna never marks stale; it is failed the same way once
 older than the grace. So the study ends with exactly its budget of COMPLETE trials, and rerunning the
 same command adds none. A worker whose parent dies (kill -9 included) stops as on Ctrl-C.
+
+Checkpoints: a running trial saves its whole state after every epoch to
+`<artifacts>/checkpoints/<study>/trial-<n>.pt` (n: the number of the trial first tried), so its retry
+resumes after the last epoch done instead of from the beginning; the file goes once the trial has ended
+for good, unless --keep-checkpoints.
 """
 
 from __future__ import annotations
@@ -25,15 +30,17 @@ import time
 import warnings
 from dataclasses import dataclass
 from datetime import datetime, timedelta
+from pathlib import Path
 
 import optuna
 from optuna.exceptions import UpdateFinishedTrialError
-from optuna.storages import RDBStorage
+from optuna.storages import RDBStorage, RetryFailedTrialCallback
 from optuna.trial import TrialState
 
 from harness.objective import run_trial
 from harness.plan import StudyPlan, Tally
 from harness.storage import STORAGE_VAR, ClaimLock, StorageTarget, load_study, resolve, trials_with_heartbeat
+from rig.checkpoint import CheckpointError, TrainerState, load
 
 POLL_S = 2.0
 """how often a worker with nothing to claim looks again (for a dead worker's trial, or for the end)"""
@@ -143,15 +150,20 @@ class _Heartbeat:
         self._thread.join()
 
 
-def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int, device: str) -> None:
-    """Runs the claimed trial and tells its state; after an interrupt, requeues it and re-raises."""
+def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int, device: str,
+         keep_checkpoints: bool) -> None:
+    """Runs the claimed trial and tells its state; after an interrupt, requeues it and re-raises. The
+    trial resumes from its earlier attempt's checkpoint, if any; the checkpoint is deleted once the trial
+    has ended for good (COMPLETE, PRUNED, or FAIL by an exception), unless `keep_checkpoints`."""
     trial_id = _trial_id(j, trial)
+    checkpoint = _checkpoint_path(j, target, trial_id)
     start = time.perf_counter()
     value, state, error, interrupted = None, TrialState.COMPLETE, None, False
     with _Heartbeat(j.storage, trial_id, j.plan.heartbeat_s):
         try:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)  # a pending interrupt lands in this try
-            value = run_trial(trial, j.plan, target.artifact_store(), threads, device)
+            resume = _resume_state(j, trial, checkpoint)
+            value = run_trial(trial, j.plan, target.artifact_store(), threads, device, checkpoint, resume)
             if not math.isfinite(value):
                 raise ValueError(f"the objective is {value}")
             line = f"{trial.params}: {value:.4f} in {time.perf_counter() - start:.1f} s"
@@ -176,16 +188,39 @@ def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int, d
                 _retry(j, trial_id)
     except UpdateFinishedTrialError:  # failed by another worker between our read and our write
         line = _MEANWHILE
+    if line != _MEANWHILE and not interrupted and not keep_checkpoints:  # no attempt of this trial will follow
+        checkpoint.unlink(missing_ok=True)
     _say(f"{j.name} trial {trial.number} {line}")
     if interrupted:
         raise KeyboardInterrupt
+
+
+def _checkpoint_path(j: _Joined, target: StorageTarget, trial_id: int) -> Path:
+    """The checkpoint of a trial and of its retries: named by the number of the trial first tried."""
+    frozen = j.storage.get_trial(trial_id)
+    first = RetryFailedTrialCallback.retried_trial_number(frozen)
+    return target.checkpoints / j.name / f"trial-{frozen.number if first is None else first}.pt"
+
+
+def _resume_state(j: _Joined, trial: optuna.Trial, checkpoint: Path) -> TrainerState | None:
+    """The state the trial's earlier attempt saved; None if there is none, or (said in one line, and the
+    file removed) if it cannot be read."""
+    if not checkpoint.exists():
+        return None
+    try:
+        return load(checkpoint)
+    except CheckpointError as error:
+        _say(f"{j.name} trial {trial.number}: {error}; it starts from the beginning")
+        checkpoint.unlink(missing_ok=True)
+        return None
 
 
 def _retry(j: _Joined, trial_id: int) -> None:
     j.storage.get_heartbeat_stale_trial_callback()(j.study, j.storage.get_trial(trial_id))
 
 
-def work(target: StorageTarget, names: list[str], threads: int, device: str = "cpu") -> None:
+def work(target: StorageTarget, names: list[str], threads: int, device: str = "cpu",
+         keep_checkpoints: bool = False) -> None:
     lock = target.lock()
     joined = [join(target, lock, name) for name in names]
     while True:
@@ -196,7 +231,7 @@ def work(target: StorageTarget, names: list[str], threads: int, device: str = "c
         with lock.held():
             claim = _claim(joined)
         if isinstance(claim, tuple):
-            _run(*claim, target, threads, device)
+            _run(*claim, target, threads, device, keep_checkpoints)
             continue
         signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)
         if claim == _DONE:
@@ -229,6 +264,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--threads", type=int, required=True, help="torch threads")
     parser.add_argument("--device", default="cpu", help="torch device: cpu or cuda:N")
     parser.add_argument("--study", action="append", required=True, help="study name (repeatable)")
+    parser.add_argument("--keep-checkpoints", action="store_true", help="keep a trial's checkpoint when it ends")
     parser.add_argument("--parent", type=int, help="stop when the process with this pid is no longer the parent")
     args = parser.parse_args(argv)
     # SIGINT too, explicitly: a parent started by `cmd &` in a script ignores SIGINT, its workers inherit
@@ -245,7 +281,7 @@ def main(argv: list[str] | None = None) -> None:
         if not os.environ.get(STORAGE_VAR):
             raise ValueError(f"the storage URL must be in the environment variable {STORAGE_VAR}")
         target = resolve(None, None, os.environ[STORAGE_VAR], args.artifacts, must_exist=True)
-        work(target, args.study, args.threads, args.device)
+        work(target, args.study, args.threads, args.device, args.keep_checkpoints)
     except KeyboardInterrupt:
         sys.exit(130)
     except ValueError as error:

@@ -137,6 +137,9 @@ def _add_worker_args(p) -> None:
     p.add_argument("--workers", type=positive, default=4, help="worker processes (default 4)")
     p.add_argument("--threads", type=positive,
                    help="threads per worker (default: cores // workers, at least 1)")
+    p.add_argument("--keep-checkpoints", action="store_true",
+                   help="keep each trial's checkpoint (its whole state after its last epoch, in "
+                        "ARTIFACTS/checkpoints/) when the trial ends; by default it is deleted then")
     _add_device_arg(p)
 
 
@@ -257,7 +260,8 @@ def _confirm(args) -> None:
 def _run_workers(target, names: list[str], args, devices) -> None:
     from harness.launch import default_threads, run_workers
 
-    sys.exit(run_workers(target, names, args.workers, args.threads or default_threads(args.workers), devices))
+    sys.exit(run_workers(target, names, args.workers, args.threads or default_threads(args.workers), devices,
+                         args.keep_checkpoints))
 
 
 def _dashboard(args) -> None:

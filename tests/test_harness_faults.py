@@ -21,7 +21,9 @@ from harness import worker
 from harness.definition import load
 from harness.prepare import prepare_tpe
 from harness.storage import resolve
-from rig.config import make_config
+from rig import checkpoint as checkpoints
+from rig.config import TrainConfig, make_config
+from rig.trainer import EpochStats, train
 from studyrun import (ROOT, children, cli, running_trials, sqlite_url, start, storage_env, study_of,
                       wait_until_gone, worker_pid)
 
@@ -177,3 +179,45 @@ def test_the_claim_lock_gives_up_with_one_line(tmp_path, monkeypatch):
         with pytest.raises(ValueError, match="held by another process for over 0.5 s"):
             with target.lock().held():
                 pass
+
+
+def untimed_series(series):
+    return {k: v for k, v in series.items() if k not in ("explore_s", "update_s", "eval_s", "vae_s", "wall_s")}
+
+
+def test_a_trial_whose_worker_is_killed_resumes_from_its_checkpoint(tmp_path):
+    # Issue 12: the retry trains only the epochs after the checkpoint, and records the whole run, which
+    # equals an uninterrupted run's in every column but the timings.
+    target, name = new_study(tmp_path, budget=1)
+    victim = subprocess.Popen([sys.executable, "-m", "harness.worker", "--artifacts", str(target.artifacts),
+                               "--threads", "1", "--study", name], env=storage_env(target.url), cwd=ROOT,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    [running] = running_trials(target.sqlite_path, name, victim, epochs=range(1, SMOKE.epochs))
+    victim.kill()
+    victim.wait()
+    checkpoint = target.checkpoints / name / f"trial-{running.number}.pt"
+    saved = checkpoints.load(checkpoint).epochs_done
+    assert 1 <= saved < SMOKE.epochs
+    worker.work(target, [name], threads=1)
+    trials = study_of(target.url, name).get_trials()
+    [retry] = [t for t in trials if t.state == TrialState.COMPLETE]
+    assert retry.system_attrs["failed_trial"] == running.number
+    assert retry.user_attrs["resumed_from_epoch"] == saved
+    assert sorted(retry.intermediate_values) == list(range(SMOKE.epochs))
+    whole = train(TrainConfig.from_dict(retry.user_attrs["config"]))
+    expected = {key: [row[key] for row in map(EpochStats.row, whole.epochs)] for key in whole.epochs[0].row()}
+    assert untimed_series(retry.user_attrs["series"]) == untimed_series(expected)
+    assert not checkpoint.exists()  # deleted once the trial completed
+
+
+def test_an_unreadable_checkpoint_is_said_in_one_line_and_the_trial_starts_over(tmp_path, capsys):
+    target, name = new_study(tmp_path, budget=1)
+    checkpoint = target.checkpoints / name / "trial-0.pt"
+    checkpoint.parent.mkdir(parents=True)
+    checkpoint.write_bytes(b"PK\x03\x04 a zip cut short")
+    worker.work(target, [name], threads=1, keep_checkpoints=True)
+    [said] = [line for line in capsys.readouterr().out.splitlines() if "cannot be read" in line]
+    assert said.endswith("it starts from the beginning") and "trial 0" in said
+    [trial] = study_of(target.url, name).get_trials()
+    assert trial.state == TrialState.COMPLETE and trial.user_attrs["resumed_from_epoch"] == 0
+    assert checkpoints.load(checkpoint).epochs_done == SMOKE.epochs  # kept, as asked
