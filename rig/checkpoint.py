@@ -66,7 +66,7 @@ def load(path: Path) -> TrainerState:
     """The state in `path`, tensors on the CPU; CheckpointError with one line if it cannot be read."""
     try:
         stored = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:  # truncated, not a zip, a pickle that weights_only refuses, unreadable, ...
+    except Exception as error:  # noqa: BLE001 - truncated, not a zip, a pickle weights_only refuses, unreadable
         raise CheckpointError(f"checkpoint {str(path)!r} cannot be read: {one_line(error)}") from None
     fields = {f.name for f in dataclasses.fields(TrainerState)}
     if not isinstance(stored, dict) or stored.get("format") != FORMAT or set(stored) != fields | {"format"}:

@@ -4,6 +4,8 @@ Before the first epoch: VAE pretraining on goal images, then warm-up steps by th
 Each epoch: counts (auto-tuned from the previous epoch's -beta-ELBO, or fixed), exploration (N_e
 steps), N_theta SAC updates, deterministic evaluation, VAE fine-tuning, re-encoding of every stored
 frame and the held-out -beta-ELBO. The callback sees every epoch; it may raise to stop the run.
+After each epoch the run's whole state may be saved (rig.checkpoint); a run resumed from it gives the
+epochs the uninterrupted run gives, in every quantity but the timings.
 """
 
 from __future__ import annotations
