@@ -15,6 +15,11 @@ $(VENV)/.installed: pyproject.toml
 	$(VENV)/bin/pip install --quiet -e '.[test]'
 	touch $@
 
+# Ray Tune for `make pbt` and its test; `make test` takes it too, so that the suite runs tests/test_pbt.py.
+$(VENV)/.pbt: $(VENV)/.installed
+	$(VENV)/bin/pip install --quiet -e '.[test,pbt]'
+	touch $@
+
 $(VENV)/.bench: $(VENV)/.installed
 	$(VENV)/bin/pip install --quiet -e '.[test,bench]'
 	touch $@
@@ -25,7 +30,7 @@ venv: $(VENV)/.installed
 system-deps:
 	@bash scripts/install-system-deps.sh
 
-test: venv system-deps
+test: $(VENV)/.pbt system-deps
 	$(PY) -m pytest -q
 
 bench: $(VENV)/.bench system-deps
@@ -90,3 +95,12 @@ dashboard: venv
 .PHONY: reproduce
 reproduce: venv system-deps
 	$(PY) -m rig_autotune.reproduce --profile '$(PROFILE)' --workers '$(WORKERS)'
+
+# Population-based training over N_e, N_b, N_theta (harness/pbt.py, Ray Tune): POPULATION members (default
+# the TPE study's 40 trials) of a trial's epochs each, CONCURRENT at once, into <env>-pbt-<profile> in DB.
+POPULATION :=
+CONCURRENT := 2
+.PHONY: pbt
+pbt: $(VENV)/.pbt system-deps
+	$(VENV)/bin/rig-autotune pbt --env '$(ENV)' --profile '$(PROFILE)' --concurrent '$(CONCURRENT)' \
+		$(if $(POPULATION),--population '$(POPULATION)') $(WHERE)

@@ -22,6 +22,8 @@ OPTUNA_BEST = {"fixed": "optuna-best-fixed", "autotune": "optuna-best-xi"}
 """the confirmation runs of each TPE study's best trial"""
 GIVEN = {"fixed": "given-fixed", "autotune": "given-xi"}
 """the confirmation runs of a definition's given values (`StudyDefinition.given`)"""
+PBT_METHOD = "pbt"
+"""the members of a population-based training run over the fixed counts (harness.pbt)"""
 
 
 @dataclass(frozen=True)

@@ -29,8 +29,8 @@ from optuna.artifacts import FileSystemArtifactStore, upload_artifact
 
 from harness.definition import TPE_METHODS, Counts, scaled_counts
 from harness.plan import StudyPlan
-from rig.config import TrainConfig, make_config
 from rig.checkpoint import TrainerState
+from rig.config import TrainConfig, make_config
 from rig.trainer import EpochStats, epochs_of, train
 
 TRAJECTORIES = "trajectories.npz"

@@ -16,7 +16,7 @@ from optuna.trial import TrialState
 
 from harness.definition import Mode, StudyDefinition, scaled_epochs
 
-Kind = Literal["tpe", "confirm"]
+Kind = Literal["tpe", "confirm", "pbt"]
 
 PLAN_ATTR = "plan"
 
@@ -26,15 +26,16 @@ class StudyPlan:
     """The resolved settings of one study; every field is stored with it."""
 
     kind: Kind
-    """tpe: TPE samples new trials up to the budget; confirm: only the planned (enqueued) runs"""
+    """tpe: TPE samples new trials up to the budget; confirm: only the planned (enqueued) runs; pbt: a
+    population's members, recorded by harness.pbt when it ends (no worker runs them)"""
     env: str
     """short env name"""
     profile: str
     """the profile of every trial's config"""
     mode: Mode | None
-    """tpe: the mode searched; confirm: None (each planned run carries its mode)"""
+    """tpe: the mode searched; confirm: None (each planned run carries its mode); pbt: fixed"""
     budget: int
-    """tpe: COMPLETE trials wanted; confirm: the number of planned runs"""
+    """tpe: COMPLETE trials wanted; confirm: the number of planned runs; pbt: the population"""
     seed: int
     """TPE trial k trains with seed + k; the j-th worker to join seeds its sampler with seed + j"""
     epochs: int
@@ -84,7 +85,7 @@ class StudyPlan:
 
 
 def study_name(env: str, mode_or_confirm: str, profile: str) -> str:
-    """`<env>-fixed-<profile>`, `<env>-autotune-<profile>` and `<env>-confirm-<profile>`."""
+    """`<env>-fixed-<profile>`, `<env>-autotune-<profile>`, `<env>-confirm-<profile>` and `<env>-pbt-<profile>`."""
     return f"{env}-{mode_or_confirm}-{profile}"
 
 
@@ -121,12 +122,12 @@ class Tally:
         return self.complete if plan.kind == "tpe" else self.complete + self.errors
 
     def has_room(self, plan: StudyPlan) -> bool:
-        if plan.kind == "confirm":
+        if plan.kind != "tpe":  # planned runs only; a PBT study has none, so a worker that joins it ends
             return self.waiting > 0
         # Every trial failing by an exception means the settings are broken; stop rather than loop.
         return self.complete + self.running < plan.budget and self.errors < plan.budget
 
     def finished(self, plan: StudyPlan) -> bool:
-        if plan.kind == "confirm":
+        if plan.kind != "tpe":
             return self.waiting == 0 and self.running == 0
         return self.complete >= plan.budget or self.errors >= plan.budget

@@ -40,7 +40,7 @@ from optuna.trial import TrialState
 from harness.objective import run_trial
 from harness.plan import StudyPlan, Tally
 from harness.storage import STORAGE_VAR, ClaimLock, StorageTarget, load_study, resolve, trials_with_heartbeat
-from rig.checkpoint import CheckpointError, TrainerState, load
+from rig.checkpoint import CheckpointError, TrainerState, delete, load
 
 POLL_S = 2.0
 """how often a worker with nothing to claim looks again (for a dead worker's trial, or for the end)"""
@@ -189,7 +189,7 @@ def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int, d
     except UpdateFinishedTrialError:  # failed by another worker between our read and our write
         line = _MEANWHILE
     if line != _MEANWHILE and not interrupted and not keep_checkpoints:  # no attempt of this trial will follow
-        checkpoint.unlink(missing_ok=True)
+        delete(checkpoint)
     _say(f"{j.name} trial {trial.number} {line}")
     if interrupted:
         raise KeyboardInterrupt
@@ -211,7 +211,7 @@ def _resume_state(j: _Joined, trial: optuna.Trial, checkpoint: Path) -> TrainerS
         return load(checkpoint)
     except CheckpointError as error:
         _say(f"{j.name} trial {trial.number}: {error}; it starts from the beginning")
-        checkpoint.unlink(missing_ok=True)
+        delete(checkpoint)
         return None
 
 

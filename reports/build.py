@@ -22,10 +22,11 @@ from harness.definition import LIMITED_BASELINES, count_scale
 from harness.args import OneLineParser, fail
 from harness.storage import STORAGE_VAR, STUDIES_DIR, check_writable
 from reports.catalog import Catalog, open_catalog
-from reports.draw import draw_bands, draw_coverage, draw_history, draw_importances
+from reports.draw import draw_bands, draw_coverage, draw_history, draw_importances, draw_schedules
 from reports.gather import (BandFigure, CoverageFigure, MissingData, SelectedTable, Source, TotalsTable, coverage_envs,
                             gather_comparison, gather_counts, gather_coverage, gather_curriculum, gather_elbo_classes,
-                            gather_elbo_robot, gather_selected, gather_totals, gather_tpe_studies)
+                            gather_elbo_robot, gather_schedules, gather_selected, gather_totals,
+                            gather_tpe_studies)
 from reports.style import label
 from rig.config import PROFILES
 from rig.envs import CURRICULA
@@ -115,6 +116,20 @@ def counts_section(catalog: Catalog, profile: str, out: Path) -> list[Section]:
     except MissingData as error:
         sections.append(_missing("Totals per run (E2)", reproduces, error))
     return sections
+
+
+def schedule_section(catalog: Catalog, profile: str, out: Path) -> list[Section]:
+    title = "PBT's schedules of counts beside auto-tuning's (beyond the paper)"
+    reproduces = "no paper figure: population-based training over N_e, N_b, N_θ is this project's third method"
+    try:
+        data = gather_schedules(catalog, profile)
+    except MissingData as error:
+        return [_missing(title, reproduces, error)]
+    files = _save(draw_schedules(data), out, "schedules")
+    text = (f"Reproduces {reproduces}. Each member's line is its final lineage: exploit copies a better member's "
+            f"state and history, explore scales its counts by 0.8 or 1.2 or draws them afresh.\n\n"
+            f"{_provenance(data.source, [])}\n\n{_image(files, title)}")
+    return [Section(title, text, files)]
 
 
 def _stat(stat, digits: int = 0) -> str:
@@ -290,8 +305,8 @@ def optuna_sections(catalog: Catalog, profile: str, out: Path) -> list[Section]:
 
 
 SECTIONS: tuple[Callable[[Catalog, str, Path], list[Section]], ...] = (
-    elbo_sections, comparison_section, counts_section, selected_section, coverage_sections, curriculum_sections,
-    optuna_sections,
+    elbo_sections, comparison_section, counts_section, schedule_section, selected_section, coverage_sections,
+    curriculum_sections, optuna_sections,
 )
 """in the paper's order: E1, E2, E3, E4, then Optuna's plots"""
 

@@ -17,7 +17,8 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from optuna.visualization import matplotlib as optuna_plots  # noqa: E402
 
-from reports.gather import BandFigure, CoverageFigure, Panel  # noqa: E402
+from harness.definition import PBT_METHOD  # noqa: E402
+from reports.gather import BandFigure, CoverageFigure, Panel, ScheduleFigure  # noqa: E402
 from reports.style import color, label, linestyle  # noqa: E402
 
 PANEL_SIZE = (4.6, 3.4)
@@ -75,6 +76,31 @@ def draw_bands(data: BandFigure) -> Figure:
         if panel.legend and not shared:
             ax.legend(fontsize=8)
     _finish(fig, data.title, list(handles.values()) if shared else [], [label(k) for k in handles] if shared else [])
+    return fig
+
+
+def draw_schedules(data: ScheduleFigure) -> Figure:
+    """Each PBT member's counts as a thin step line (a count holds for a whole epoch), auto-tuning's as a band."""
+    fig, axes = _grid(len(data.panels), 3)
+    handles: dict[str, Line2D] = {}
+    for ax, panel in zip(axes, data.panels):
+        for x, counts in panel.members:
+            (line,) = ax.step(x, counts, where="mid", color=color(PBT_METHOD), lw=0.9, alpha=0.6)
+            handles.setdefault(PBT_METHOD, line)
+        if panel.autotune is not None:
+            band = panel.autotune
+            mean, std = np.asarray(band.mean), np.asarray(band.std)
+            (line,) = ax.plot(band.x, mean, color=color(band.key), lw=1.8)
+            ax.fill_between(band.x, mean - std, mean + std, color=line.get_color(), alpha=0.2, lw=0)
+            handles.setdefault(band.key, line)
+        ax.set_yscale("log")
+        runs = f"{len(panel.members)} members" + (f", {panel.autotune.runs} auto-tuning runs" if panel.autotune else "")
+        ax.set_title(f"{panel.title}\n({runs})", fontsize=10)
+        ax.set_xlabel("epoch")
+        ax.set_ylabel(panel.ylabel)
+        ax.grid(alpha=0.3)
+        ax.xaxis.get_major_locator().set_params(integer=True)
+    _finish(fig, data.title, list(handles.values()), [label(k) for k in handles])
     return fig
 
 

@@ -14,15 +14,15 @@ import gymnasium as gym
 import numpy as np
 
 from experiments.elbo_diversity import ROBOT_VARIABLES
-from harness.definition import GIVEN, LIMITED_BASELINES, OPTUNA_BEST, PaperResult, count_scale, load
+from harness.definition import GIVEN, LIMITED_BASELINES, OPTUNA_BEST, PBT_METHOD, PaperResult, count_scale, load
 from reports.catalog import Catalog, Run, StudyRef, complete_runs, load_trajectories
 from rig.envs import CURRICULA, ENV_IDS
 
 PAPER_ENVS = ("push", "multipush", "nowall", "multiwall")
 """the paper's E2 environments, in its order; other envs with studies follow alphabetically"""
-METHODS = (OPTUNA_BEST["autotune"], OPTUNA_BEST["fixed"], GIVEN["autotune"], GIVEN["fixed"],
+METHODS = (OPTUNA_BEST["autotune"], OPTUNA_BEST["fixed"], PBT_METHOD, GIVEN["autotune"], GIVEN["fixed"],
            *(b.name for b in LIMITED_BASELINES))
-"""the confirmation methods, in the order of the paper's legend"""
+"""the confirmation methods in the order of the paper's legend, with PBT's population (beyond the paper)"""
 COVERAGE_FRACTIONS = (0.4, 0.8)
 """the paper's coverage epochs, 20 and 40 of 50, as fractions of a run"""
 
@@ -100,6 +100,25 @@ class CoverageFigure:
     methods: tuple[str, ...]
     robot: bool
     """end-effector positions in metres (robot) or the point's (navigation)"""
+    source: Source
+
+
+@dataclass(frozen=True)
+class SchedulePanel:
+    """One count over the epochs: PBT's members one line each, beside auto-tuning's mean +- std."""
+
+    title: str
+    ylabel: str
+    members: tuple[tuple[tuple[int, ...], tuple[float, ...]], ...]
+    """(epochs, counts) of each PBT member's final lineage"""
+    autotune: Band | None
+    """the auto-tuning confirmation runs' band, or None without them"""
+
+
+@dataclass(frozen=True)
+class ScheduleFigure:
+    title: str
+    panels: tuple[SchedulePanel, ...]
     source: Source
 
 
@@ -192,24 +211,30 @@ def _with_series(runs: tuple[Run, ...], quantities: tuple[str, ...]) -> tuple[Ru
 
 
 def _confirm_runs(catalog: Catalog, profile: str,
-                  quantities: tuple[str, ...]) -> tuple[dict[str, tuple[StudyRef, tuple[Run, ...]]], list[str]]:
-    """COMPLETE runs with `quantities` of every static env's confirm study, and notes on the empty ones."""
+                  quantities: tuple[str, ...]) -> tuple[dict[str, tuple[tuple[StudyRef, ...], tuple[Run, ...]]], list[str]]:
+    """COMPLETE runs with `quantities` of every static env's confirm study, with the members of its PBT
+    study where there is one (a third method), and notes on the empty ones."""
     studies = _harness_studies(catalog, profile, "confirm", False)
     if not studies:
         raise MissingData(f"no confirmation study (`<env>-confirm-{profile}`) in the DBs; run "
                           f"`rig-autotune study --env ENV --profile {profile}`, then "
                           f"`rig-autotune confirm --env ENV --profile {profile}`")
+    pbt = _harness_studies(catalog, profile, "pbt", False)
     found, notes = {}, []
     for env, refs in studies.items():
-        ref = refs[0]
-        runs = _with_series(complete_runs(ref), quantities)
+        env_refs = (refs[0], *pbt.get(env, ())[:1])
+        runs = tuple(run for ref in env_refs for run in _with_series(complete_runs(ref), quantities))
         if runs:
-            found[env] = (ref, runs)
+            found[env] = (env_refs, runs)
         else:
-            notes.append(f"{env}: `{ref.name}` has no COMPLETE run yet")
+            notes.append(f"{env}: `{refs[0].name}` has no COMPLETE run yet")
     if not found:
         raise MissingData("; ".join(notes))
     return found, notes
+
+
+def _found_refs(found: dict) -> list[StudyRef]:
+    return [ref for refs, _ in found.values() for ref in refs]
 
 
 def _source(profile: str, refs, notes=()) -> Source:
@@ -231,7 +256,7 @@ def gather_comparison(catalog: Catalog, profile: str) -> BandFigure:
                                                                 for m, rs in by_method(runs).items()))
                    for env, (_, runs) in found.items())
     return BandFigure("Evaluation image distance: Optuna with and without auto-tuning, and limited baselines",
-                      panels, ncols=min(4, len(panels)), source=_source(profile, [r for r, _ in found.values()], notes))
+                      panels, ncols=min(4, len(panels)), source=_source(profile, _found_refs(found), notes))
 
 
 COUNT_SERIES = (("n_e", "N_e", "env steps / epoch"), ("n_b", "N_b", "buffer capacity (transitions)"),
@@ -247,7 +272,7 @@ def gather_counts(catalog: Catalog, profile: str) -> BandFigure:
                    for env, (_, runs) in found.items() for key, name, ylabel in COUNT_SERIES)
     return BandFigure(f"N_e, N_b and N_θ per epoch at profile {profile} (the paper's counts × {count_scale(profile):.3g})",
                       panels, ncols=3,
-                      source=_source(profile, [r for r, _ in found.values()], notes))
+                      source=_source(profile, _found_refs(found), notes))
 
 
 def _stat(values) -> Stat:
@@ -267,7 +292,37 @@ def gather_totals(catalog: Catalog, profile: str) -> TotalsTable:
                                   _stat([r.value for r in group])))
     if not rows:
         raise MissingData("the confirmation runs carry no cost totals")
-    return TotalsTable(tuple(rows), _source(profile, [r for r, _ in found.values()], notes))
+    return TotalsTable(tuple(rows), _source(profile, _found_refs(found), notes))
+
+
+def gather_schedules(catalog: Catalog, profile: str) -> ScheduleFigure:
+    """The counts PBT's members used over the epochs (exploit and explore change them) beside the ones
+    auto-tuning's confirmation runs used (the rule changes them), one row of three panels per env."""
+    studies = _harness_studies(catalog, profile, "pbt", False)
+    keys = tuple(k for k, _, _ in COUNT_SERIES)
+    panels, refs, notes = [], [], []
+    for env, pbt_refs in studies.items():
+        members = _with_series(complete_runs(pbt_refs[0]), keys)
+        if not members:
+            notes.append(f"{env}: `{pbt_refs[0].name}` has no COMPLETE member yet")
+            continue
+        refs.append(pbt_refs[0])
+        confirm = _harness_studies(catalog, profile, "confirm", False).get(env, ())[:1]
+        refs += confirm
+        autotune = [r for r in _with_series(complete_runs(confirm[0]), keys) if r.method in
+                    (OPTUNA_BEST["autotune"], GIVEN["autotune"])] if confirm else []
+        if not autotune:
+            notes.append(f"{env}: no auto-tuning confirmation run to draw beside PBT")
+        for key, name, ylabel in COUNT_SERIES:
+            panels.append(SchedulePanel(
+                f"{env}: {name}", ylabel,
+                tuple((tuple(map(int, m.series["epoch"])), tuple(map(float, m.series[key]))) for m in members),
+                band(autotune[0].method, autotune, key) if autotune else None))
+    if not panels:
+        raise MissingData(f"no PBT study (`<env>-pbt-{profile}`) with a COMPLETE member in the DBs; "
+                          f"run `rig-autotune pbt --env ENV --profile {profile}`" + (f" ({'; '.join(notes)})" if notes else ""))
+    return ScheduleFigure(f"Counts per epoch at profile {profile}: PBT's members (one line each, its final lineage) "
+                          f"beside auto-tuning's (mean ± std)", tuple(panels), _source(profile, refs, notes))
 
 
 def _paper(env: str) -> PaperResult | None:

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from harness.definition import GIVEN, LIMITED_BASELINES, OPTUNA_BEST, TPE_METHODS
+from harness.definition import GIVEN, LIMITED_BASELINES, OPTUNA_BEST, PBT_METHOD, TPE_METHODS
 
 LABELS: dict[str, str] = {
     OPTUNA_BEST["autotune"]: "Optuna + auto-tuning (best ξ)",
     OPTUNA_BEST["fixed"]: "Optuna, fixed counts (best N_e, N_b, N_θ)",
+    PBT_METHOD: "PBT over N_e, N_b, N_θ (final population)",
     GIVEN["autotune"]: "auto-tuning (given ξ)",
     GIVEN["fixed"]: "fixed counts (given N_e, N_b, N_θ)",
     TPE_METHODS["autotune"]: "TPE trials over ξ",
@@ -17,6 +18,7 @@ LABELS: dict[str, str] = {
 COLORS: dict[str, str] = {
     OPTUNA_BEST["autotune"]: "tab:green",
     OPTUNA_BEST["fixed"]: "tab:blue",
+    PBT_METHOD: "tab:brown",
     GIVEN["autotune"]: "tab:green",
     GIVEN["fixed"]: "tab:blue",
     "limited-exploration": "tab:orange",

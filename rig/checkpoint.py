@@ -17,6 +17,8 @@ import torch
 
 FORMAT = 1
 """the layout of the file; a file of another layout is refused"""
+TMP_SUFFIX = ".tmp"
+"""of the temporary file a checkpoint is written to before it is renamed into place"""
 
 
 class CheckpointError(ValueError):
@@ -51,7 +53,7 @@ def save(state: TrainerState, path: Path) -> None:
     """Writes `state` to `path` atomically (a temporary file in the same folder, then os.replace)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}{TMP_SUFFIX}")
     try:
         with tmp.open("wb") as handle:
             torch.save({"format": FORMAT, **dataclasses.asdict(state)}, handle)
@@ -60,6 +62,14 @@ def save(state: TrainerState, path: Path) -> None:
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def delete(path: Path) -> None:
+    """Removes the checkpoint and any temporary file a writer killed mid-write left beside it."""
+    path = Path(path)
+    for leftover in path.parent.glob(f".{path.name}.*{TMP_SUFFIX}"):
+        leftover.unlink(missing_ok=True)
+    path.unlink(missing_ok=True)
 
 
 def load(path: Path) -> TrainerState:

@@ -188,6 +188,51 @@ def _add_confirm(subparsers) -> None:
     p.set_defaults(run=_confirm)
 
 
+def _add_pbt(subparsers) -> None:
+    p = subparsers.add_parser(
+        "pbt", help="population-based training over the fixed counts (a third method; needs .[pbt])",
+        description="Ray Tune's population-based training over N_e, N_b, N_theta within ENV's TPE ranges: POPULATION "
+                    "members of a TPE trial's epochs each (default: the TPE study's trial budget, so as many "
+                    "epochs as one TPE study), perturbed every INTERVAL epochs. Each member's final lineage is "
+                    "recorded as a trial of <env>-pbt-<profile> in the same storage, for the reports. Needs Ray "
+                    "Tune: pip install '.[pbt]'.")
+    p.add_argument("--env", default="nowall", help="an env with a definition in studies/ (default: nowall)")
+    p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
+    p.add_argument("--population", type=positive, help="members (default: the definition's TPE trials, 40)")
+    p.add_argument("--interval", type=positive, help="epochs between perturbations (default: a fifth of a run)")
+    p.add_argument("--concurrent", type=positive, default=2, help="members training at once (default 2)")
+    p.add_argument("--threads", type=positive, default=1, help="torch threads per member (default 1)")
+    _add_storage_args(p, "studies/ENV.db")
+    p.set_defaults(run=_pbt)
+
+
+def _pbt(args) -> None:
+    from harness.definition import load, scaled_epochs
+    from harness.pbt import PbtSettings, run_pbt
+    from harness.storage import resolve
+    from rig.envs import env_schedule
+
+    try:
+        env_schedule(args.env)
+        definition = load(args.env)
+        epochs = scaled_epochs(definition, args.profile)
+        settings = PbtSettings(population=args.population or definition.trials,
+                               interval=args.interval or max(1, epochs // 5), quantile=0.25, resample=0.25,
+                               concurrent=args.concurrent, threads=args.threads)
+        if settings.population < 2:
+            raise ValueError("--population must be >= 2: a member exploits another")
+        target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=False)
+        target.check_artifacts()
+        try:
+            import ray.tune  # noqa: F401
+        except ImportError:
+            raise ValueError("pbt needs Ray Tune: pip install '.[pbt]' (or make pbt)") from None
+        code = run_pbt(target, definition, args.profile, settings)
+    except ValueError as error:
+        fail(str(error))
+    sys.exit(code)
+
+
 def _add_dashboard(subparsers) -> None:
     p = subparsers.add_parser("dashboard", help="optuna-dashboard on a storage, bound to 127.0.0.1",
                               description="Serve optuna-dashboard on the storage at http://127.0.0.1:PORT.")
@@ -336,7 +381,7 @@ def _calibrate(args) -> None:
               "(--elbo-convention) and the profile's bounds before a study", file=sys.stderr)
 
 
-SUBCOMMANDS = (_add_train, _add_calibrate, _add_study, _add_worker, _add_confirm, _add_dashboard)
+SUBCOMMANDS = (_add_train, _add_calibrate, _add_study, _add_worker, _add_confirm, _add_pbt, _add_dashboard)
 """each adds one subcommand, in the order `--help` lists them"""
 
 

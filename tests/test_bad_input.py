@@ -25,6 +25,7 @@ def _file(path):
      "info['goal_image'] at reset; info['goal_distance'], info['success'], info['position'], "
      "info['goal_position'] at every step"),
     (RIG, ["dashboard", "--port", "70000", "--db", "{tmp}/a.db"], None, "must be a TCP port, 1 to 65535, got 70000"),
+    (RIG, ["pbt", "--population", "1", "--db", "{tmp}/a.db"], None, "--population must be >= 2"),
     (RIG, ["study", "--artifacts", "{tmp}/file", "--db", "{tmp}/a.db"], _file, "cannot write the artifact folder"),
     (RIG, ["worker", "--study", "x", "--artifacts", "{tmp}/file/sub", "--db", "{tmp}/file"], _file,
      "is not a SQLite database"),

@@ -130,3 +130,11 @@ def test_a_write_that_dies_midway_leaves_the_previous_checkpoint(tmp_path, monke
         checkpoint_module.save(load(path), path)
     monkeypatch.setattr(checkpoint_module.torch, "save", real)
     assert path.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["state.pt"]
+
+
+def test_delete_takes_the_temporaries_a_killed_writer_left(tmp_path):
+    path = tmp_path / "trial-3.pt"
+    for name in ("trial-3.pt", ".trial-3.pt.4242.tmp", "trial-30.pt", ".trial-30.pt.4242.tmp"):
+        (tmp_path / name).write_bytes(b"x")
+    checkpoint_module.delete(path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".trial-30.pt.4242.tmp", "trial-30.pt"]

@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import re
+import sqlite3
 import subprocess
 import sys
 from pathlib import Path
@@ -19,15 +20,20 @@ from optuna.artifacts import FileSystemArtifactStore
 from optuna.trial import TrialState
 
 from experiments import elbo_diversity as e1
-from harness.definition import LIMITED_BASELINES, load
+from harness import pbt
+from harness.definition import LIMITED_BASELINES, Counts, load, scaled_counts
+from harness.plan import StudyPlan
 from harness.prepare import prepare_confirm, prepare_tpe
 from harness.storage import resolve
 from harness.worker import work
 from reports import gather
 from reports.build import build
 from reports.catalog import open_catalog
-from reports.draw import draw_bands, draw_coverage, draw_history, draw_importances
+from reports.draw import draw_bands, draw_coverage, draw_history, draw_importances, draw_schedules
 from reports.style import label
+from rig import checkpoint as checkpoints
+from rig.config import make_config
+from rig.trainer import train
 
 PROFILE = "smoke"
 SEEDS = 2
@@ -319,3 +325,69 @@ def test_e1_runs_in_parallel_processes_give_the_serial_results(dbs, tmp_path):
         serial, parallel = (sorted(((t.params, t.user_attrs["seed"], t.user_attrs["series"]) for t in trials(db, name)),
                                    key=str) for db in (dbs["e1"], tmp_path / "parallel.db"))
         assert parallel == serial
+
+
+# --- PBT, a third method (issue 12) ----------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def pbt_db(dbs, tmp_path_factory) -> Path:
+    """A copy of the nowall DB with a PBT study of two members recorded as harness.pbt records them,
+    without Ray: member 0 kept its counts, member 1's changed after epoch 0 (what exploit and explore do)."""
+    db = tmp_path_factory.mktemp("pbt") / "nowall.db"
+    with sqlite3.connect(dbs["nowall"]) as source, sqlite3.connect(db) as copy:
+        source.backup(copy)
+    target = resolve(None, str(db), None, None, must_exist=True)
+    plan = StudyPlan.create(load("nowall"), "pbt", "fixed", PROFILE, 2, heartbeat_s=30)
+    settings = pbt.PbtSettings(population=2, interval=1, quantile=0.25, resample=0.25, concurrent=1, threads=1)
+    study = pbt._prepare(target, "nowall-pbt-smoke", plan, settings)
+    first, then = {"N_e": 3000, "N_b": 30000, "N_theta": 600}, {"N_e": 6000, "N_b": 12000, "N_theta": 1200}
+
+    def config(counts, seed):
+        return make_config(PROFILE, mode="fixed", seed=seed, epochs=plan.epochs, threads=1,
+                           **scaled_counts(Counts(counts["N_e"], counts["N_b"], counts["N_theta"]), PROFILE))
+
+    path = db.parent / "state.pt"
+    train(config(first, 0), checkpoint=path)
+    pbt._record(study, target, plan, checkpoints.load(path), first, member=0)
+
+    def stop(stats):
+        raise KeyboardInterrupt  # the member paused after its first epoch
+
+    with pytest.raises(KeyboardInterrupt):
+        train(config(first, 1), stop, checkpoint=path)
+    train(config(then, 1), checkpoint=path, resume=checkpoints.load(path))
+    pbt._record(study, target, plan, checkpoints.load(path), then, member=1)
+    return db
+
+
+def test_pbt_is_a_third_method_in_the_comparison_and_the_totals(pbt_db):
+    catalog = open_catalog([str(pbt_db)])
+    members = trials(pbt_db, "nowall-pbt-smoke")
+    assert [t.user_attrs["method"] for t in members] == ["pbt", "pbt"]
+    data = gather.gather_comparison(catalog, PROFILE)
+    assert [b.key for b in data.panels[0].bands] == [*METHODS[:2], "pbt", *METHODS[2:]]
+    assert_band(next(b for b in data.panels[0].bands if b.key == "pbt"), members, "image_distance")
+    assert (str(pbt_db), "nowall-pbt-smoke") in data.source.studies
+    row = next(r for r in gather.gather_totals(catalog, PROFILE).rows if r.method == "pbt")
+    assert row.runs == 2 and row.env_steps.mean == pytest.approx(np.mean([t.user_attrs["cost"]["env_steps"]
+                                                                          for t in members]))
+
+
+def test_the_schedule_figure_draws_each_members_counts_beside_auto_tunings(pbt_db, catalog, tmp_path):
+    data = gather.gather_schedules(open_catalog([str(pbt_db)]), PROFILE)
+    assert [p.title for p in data.panels] == ["nowall: N_e", "nowall: N_b", "nowall: N_θ"]
+    members = trials(pbt_db, "nowall-pbt-smoke")
+    stored = by_method(pbt_db, "nowall-confirm-smoke")["optuna-best-xi"]
+    for panel, quantity in zip(data.panels, ("n_e", "n_b", "n_theta")):
+        assert [counts for _, counts in panel.members] == [tuple(t.user_attrs["series"][quantity]) for t in members]
+        assert_band(panel.autotune, stored, quantity)
+    assert [counts for _, counts in data.panels[0].members] == [(50,) * 3, (50, 100, 100)]  # 3000 / 60, 6000 / 60
+    fig = draw_schedules(data)
+    assert len(fig.axes) == 3 and all(ax.get_yscale() == "log" for ax in fig.axes)
+    assert legend_texts(fig) == [label("pbt"), label("optuna-best-xi")]
+    with pytest.raises(gather.MissingData, match="no PBT study"):
+        gather.gather_schedules(catalog, PROFILE)  # the DBs without it
+    sections = build([str(pbt_db)], PROFILE, tmp_path)
+    [section] = [s for s in sections if s.title.startswith("PBT's schedules")]
+    assert section.files == ("figures/schedules.png", "figures/schedules.pdf")
+    assert f"`{pbt_db}`: `nowall-pbt-smoke`, `nowall-confirm-smoke`" in section.text
