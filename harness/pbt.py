@@ -45,6 +45,9 @@ SETTINGS_ATTR = "pbt"
 STATE = "state.pt"
 """the trainer's checkpoint file in each of Ray's checkpoint folders"""
 PARAMS = ("N_e", "N_b", "N_theta")
+KEEP = 3
+"""checkpoints Ray keeps per member: a paused member's exploit may still need a donor's older one (Ray
+warns below 3); checkpoints are taken only at perturbations and at the end"""
 OBJECT_STORE_BYTES = 200 * 2**20
 """Ray's shared-memory object store (its default is 30% of the memory)"""
 
@@ -105,11 +108,11 @@ def run_pbt(target: StorageTarget, definition: StudyDefinition, profile: str, se
         else:
             tuner = tune.Tuner(
                 trainable, param_space={**domains, "member": tune.grid_search(list(range(settings.population)))},
+                # At most `concurrent` members at once: Ray has that many CPUs and each member takes one.
                 tune_config=tune.TuneConfig(scheduler=scheduler, metric="objective", mode="min",
-                                            max_concurrent_trials=settings.concurrent,
                                             search_alg=BasicVariantGenerator(random_state=plan.seed)),
                 run_config=tune.RunConfig(name=name, storage_path=str(folder.parent), verbose=0,
-                                          checkpoint_config=tune.CheckpointConfig(num_to_keep=2)))
+                                          checkpoint_config=tune.CheckpointConfig(num_to_keep=KEEP)))
         results = tuner.fit()
     finally:
         ray.shutdown()
