@@ -9,6 +9,8 @@ elbo_convention (the units of its -ELBO), worker (host:pid), series (a list per 
 entry per epoch), cost (totals), and after an exception its error (the worker records it, whatever
 raised); as intermediate values the image distance of every epoch; as an artifact the
 evaluation trajectories (`trajectories.npz`, id in the user attribute trajectories_artifact).
+Trials with the same env, seed and VAE settings share one pretrained VAE (rig.pretrain_cache), kept in
+the artifact folder's `pretrained/` for every worker of the study.
 A retried trial (its worker died, or was interrupted) resumes from the checkpoint its earlier attempt
 saved after its last epoch; its series is then the whole run's, and resumed_from_epoch says where this
 attempt began (0: from the start). Its cost's wall_s and cpu_s count this attempt only.
@@ -31,6 +33,7 @@ from harness.definition import TPE_METHODS, Counts, scaled_counts
 from harness.plan import StudyPlan
 from rig.checkpoint import TrainerState
 from rig.config import TrainConfig, make_config
+from rig.pretrain_cache import PretrainCache
 from rig.trainer import EpochStats, epochs_of, train
 
 TRAJECTORIES = "trajectories.npz"
@@ -57,10 +60,11 @@ def _configure(trial: optuna.Trial, plan: StudyPlan, threads: int, device: str) 
 
 
 def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifactStore, threads: int,
-              device: str = "cpu", checkpoint: Path | None = None, resume: TrainerState | None = None) -> float:
-    """`checkpoint`: the file the run's state is saved to after every epoch; `resume`: the state an earlier
-    attempt of this trial saved, whose epochs open the recorded series (user attribute resumed_from_epoch:
-    the first epoch this attempt trains)."""
+              device: str = "cpu", pretrain_cache: PretrainCache | None = None, checkpoint: Path | None = None,
+              resume: TrainerState | None = None) -> float:
+    """`pretrain_cache`: where pretrained VAEs are shared; `checkpoint`: the file the run's state is saved to
+    after every epoch; `resume`: the state an earlier attempt of this trial saved, whose epochs open the
+    recorded series (user attribute resumed_from_epoch: the first epoch this attempt trains)."""
     config = _configure(trial, plan, threads, device)
     trial.set_user_attr("config", dataclasses.asdict(config))
     trial.set_user_attr("elbo_convention", config.elbo_convention)  # the units of every L the trial records
@@ -75,7 +79,7 @@ def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifac
         recorder.save(artifacts, wall_s=time.perf_counter() - wall, cpu_s=time.process_time() - cpu)
 
     try:
-        train(config, recorder, checkpoint, resume)
+        train(config, recorder, pretrain_cache, checkpoint, resume)
     except Exception:  # pruned, NaN, out of memory, ...: the epochs done are kept; the worker records why
         save()
         raise

@@ -24,6 +24,7 @@ from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
 from optuna.storages._rdb.models import BaseModel as _OptunaTables
 
 import studies
+from rig.pretrain_cache import PretrainCache
 
 STUDIES_DIR = Path(studies.__file__).parent
 SQLITE_TIMEOUT_S = 60
@@ -34,6 +35,10 @@ MAX_RETRIES = 3
 """a trial whose worker died is retried this often, then given up (and TPE samples a new one)"""
 LOCK_TIMEOUT_S = 300
 """how long a worker waits for the claim lock, held for milliseconds, before it gives up with an error"""
+PRETRAINED = "pretrained"
+"""the artifact folder's subfolder of pretrained VAEs (rig.pretrain_cache)"""
+CHECKPOINTS = "checkpoints"
+"""the artifact folder's subfolder of running trials' checkpoints (rig.checkpoint)"""
 ARTIFACTS_ATTR = "artifacts"
 """the study user attribute naming the artifact folder of its trials (absolute), for the reports"""
 STORAGE_VAR = "RIG_AUTOTUNE_STORAGE"
@@ -112,7 +117,11 @@ class StorageTarget:
     def checkpoints(self) -> Path:
         """Folder of the running trials' checkpoints, `<study>/trial-<number>.pt`: inside the artifact
         folder, so that workers on other machines that share it resume each other's trials."""
-        return self.artifacts / "checkpoints"
+        return self.artifacts / CHECKPOINTS
+
+    def pretrain_cache(self) -> PretrainCache:
+        """Pretrained VAEs shared by the study's trials, beside their artifacts (derived data: safe to delete)."""
+        return PretrainCache(self.artifacts / PRETRAINED)
 
     def check_artifacts(self) -> None:
         check_writable(self.artifacts, "the artifact folder")

@@ -163,7 +163,8 @@ def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int, d
         try:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)  # a pending interrupt lands in this try
             resume = _resume_state(j, trial, checkpoint)
-            value = run_trial(trial, j.plan, target.artifact_store(), threads, device, checkpoint, resume)
+            value = run_trial(trial, j.plan, target.artifact_store(), threads, device, target.pretrain_cache(),
+                              checkpoint, resume)
             if not math.isfinite(value):
                 raise ValueError(f"the objective is {value}")
             line = f"{trial.params}: {value:.4f} in {time.perf_counter() - start:.1f} s"

@@ -28,6 +28,7 @@ from rig.checkpoint import CheckpointError, TrainerState, one_line, save
 from rig.config import TrainConfig
 from rig.device import frames_device
 from rig.envs import env_schedule, make_env
+from rig.pretrain_cache import Pretrained, PretrainCache, key
 from rig.sac import SAC
 from rig.vae import IMAGE_SHAPE, ConvVAE, ElboTerms, VAETrainer
 
@@ -118,7 +119,7 @@ class _Start:
     pretrain: ElboTerms
 
 
-def _start(config: TrainConfig, env_name: str) -> _Start:
+def _start(config: TrainConfig, env_name: str, cache: PretrainCache | None = None) -> _Start:
     if config.threads:
         torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
@@ -126,8 +127,34 @@ def _start(config: TrainConfig, env_name: str) -> _Start:
     env, eval_env = _make_envs(env_name, config, stage=0)
     vae = ConvVAE(config.latent_dim).to(config.device)  # built on the CPU: the same weights on every device
     vae_trainer = VAETrainer(vae, config.beta, config.vae_lr, config.elbo_convention)
-    terms = _pretrain_vae(vae_trainer, _goal_images(env, config.vae_pretrain_images), config, vae_rng)
+    terms = _pretrained(vae_trainer, env, config, env_name, vae_rng, cache)
     return _Start(buffer_rng, goal_rng, env, eval_env, vae_trainer, terms)
+
+
+def _pretrained(trainer: VAETrainer, env: gym.Env, config: TrainConfig, env_name: str, rng: np.random.Generator,
+                cache: PretrainCache | None) -> ElboTerms:
+    """Pretraining on goal images rendered by `env`, or its result from the cache: the same state, bit for bit."""
+    if cache is None:
+        return _pretrain_vae(trainer, _goal_images(env, config.vae_pretrain_images), config, rng)
+    device = trainer.vae.device
+    entry = key(config, env_name)
+    with cache.lock(entry):
+        found = cache.load(entry)
+        if found is None:
+            terms = _pretrain_vae(trainer, _goal_images(env, config.vae_pretrain_images), config, rng)
+            cache.store(entry, Pretrained(
+                vae=trainer.vae.state_dict(), optimizer=trainer.optimizer.state_dict(), terms=terms,
+                torch_rng=torch.get_rng_state(),
+                cuda_rng=torch.cuda.get_rng_state(device) if device.type == "cuda" else None,
+                env_rng=env.unwrapped.np_random.bit_generator.state))
+            return terms
+    trainer.vae.load_state_dict(found.vae)
+    trainer.optimizer.load_state_dict(found.optimizer)
+    torch.set_rng_state(found.torch_rng)
+    if device.type == "cuda":
+        torch.cuda.set_rng_state(found.cuda_rng, device)
+    env.unwrapped.np_random.bit_generator.state = found.env_rng
+    return found.terms
 
 
 def pretrain(config: TrainConfig) -> ElboTerms:
@@ -144,14 +171,14 @@ RESUMABLE = frozenset({"epochs", "threads", "n_e", "n_b", "n_theta", "xi"})
 its threads, and the counts from the next epoch on (population-based training changes them)"""
 
 
-def train(config: TrainConfig, callback: Callback | None = None, checkpoint: Path | None = None,
-          resume: TrainerState | None = None) -> TrainResult:
-    """The run of `config`. `checkpoint`: a file that the whole state is saved to after every epoch (before
-    the callback sees it, so an epoch done is never lost). `resume`: such a state to continue from, with the
-    same streams, as if the run had not stopped: its epochs open the result; the callback sees the epochs
-    run now."""
+def train(config: TrainConfig, callback: Callback | None = None, pretrain_cache: PretrainCache | None = None,
+          checkpoint: Path | None = None, resume: TrainerState | None = None) -> TrainResult:
+    """The run of `config`. `pretrain_cache` (optional) keeps pretrained VAEs for the next run that needs the
+    same one. `checkpoint`: a file that the whole state is saved to after every epoch (before the callback
+    sees it, so an epoch done is never lost). `resume`: such a state to continue from, with the same streams,
+    as if the run had not stopped: its epochs open the result; the callback sees the epochs run now."""
     schedule = env_schedule(config.env, config.curriculum_scale)
-    run = _resumed(config, schedule, resume) if resume is not None else _fresh(config, schedule)
+    run = _resumed(config, schedule, resume) if resume is not None else _fresh(config, schedule, pretrain_cache)
     stage_of = dict(schedule)
     for epoch in range(len(run.history), config.epochs):
         start = time.perf_counter()
@@ -252,10 +279,10 @@ def _new_buffer(config: TrainConfig, action_dim: int, rng: np.random.Generator) 
                               config.latent_dim, rng, config.device, frames_device(config))
 
 
-def _fresh(config: TrainConfig, schedule: tuple[tuple[int, str], ...]) -> _Run:
-    """Pretraining and warm-up: the run before its first epoch."""
+def _fresh(config: TrainConfig, schedule: tuple[tuple[int, str], ...], cache: PretrainCache | None) -> _Run:
+    """Pretraining (or its cached result) and warm-up: the run before its first epoch."""
     env_name = schedule[0][1]
-    setup = _start(config, env_name)
+    setup = _start(config, env_name, cache)
     action_dim = int(np.prod(setup.env.action_space.shape))
     run = _Run(config=config, action_dim=action_dim, env_name=env_name, env=setup.env, eval_env=setup.eval_env,
                vae_trainer=setup.vae_trainer, sac=_new_sac(config, action_dim),
