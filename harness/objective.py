@@ -2,13 +2,14 @@
 
 The objective is the mean evaluation image distance over the last `objective_epochs` (3) epochs: with
 few evaluation episodes per epoch (10 in the paper, 5 in quick) the last epoch alone is noisy, and a
-short window still measures where training ended rather than how fast it got there.
+short window still measures where training ended rather than how fast it got there. A multi-objective
+study (its plan's `objectives`, see OBJECTIVES) also minimises what the run cost.
 
 Each trial records (user attributes): method, mode, seed, config (the resolved TrainConfig),
 elbo_convention (the units of its -ELBO), worker (host:pid), series (a list per epochs.csv column, one
 entry per epoch), cost (totals), and after an exception its error (the worker records it, whatever
-raised); as intermediate values the image distance of every epoch; as an artifact the
-evaluation trajectories (`trajectories.npz`, id in the user attribute trajectories_artifact).
+raised); as intermediate values (single-objective studies) the image distance of every epoch; as an
+artifact the evaluation trajectories (`trajectories.npz`, id in the user attribute trajectories_artifact).
 Trials with the same env, seed and VAE settings share one pretrained VAE (rig.pretrain_cache), kept in
 the artifact folder's `pretrained/` for every worker of the study.
 A retried trial (its worker died, or was interrupted) resumes from the checkpoint its earlier attempt
@@ -29,7 +30,7 @@ import numpy as np
 import optuna
 from optuna.artifacts import FileSystemArtifactStore, upload_artifact
 
-from harness.definition import TPE_METHODS, Counts, scaled_counts
+from harness.definition import TPE_METHODS, Counts, count_scale, scaled_counts
 from harness.plan import StudyPlan
 from rig.checkpoint import TrainerState
 from rig.config import TrainConfig, make_config
@@ -37,6 +38,16 @@ from rig.pretrain_cache import PretrainCache
 from rig.trainer import EpochStats, epochs_of, train
 
 TRAJECTORIES = "trajectories.npz"
+OBJECTIVES: dict[str, str] = {
+    "distance": "final image distance",
+    "cost": "SAC gradient updates + env steps (paper units)",
+    "cpu": "CPU seconds",
+}
+"""the objectives a study may minimise, with their names as the study stores them (metric names, which
+optuna-dashboard shows): the mean eval image distance over the last epochs; the run's gradient updates
+plus exploration env steps (warm-up and evaluation steps excluded) in the paper's units, i.e. the
+profile's counts / count_scale, as N_e, N_b and N_theta are searched; the CPU seconds of the trial's
+process (all its threads). Every one is minimised."""
 
 
 def _configure(trial: optuna.Trial, plan: StudyPlan, threads: int, device: str) -> TrainConfig:
@@ -61,7 +72,7 @@ def _configure(trial: optuna.Trial, plan: StudyPlan, threads: int, device: str) 
 
 def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifactStore, threads: int,
               device: str = "cpu", pretrain_cache: PretrainCache | None = None, checkpoint: Path | None = None,
-              resume: TrainerState | None = None) -> float:
+              resume: TrainerState | None = None) -> list[float]:
     """`pretrain_cache`: where pretrained VAEs are shared; `checkpoint`: the file the run's state is saved to
     after every epoch; `resume`: the state an earlier attempt of this trial saved, whose epochs open the
     recorded series (user attribute resumed_from_epoch: the first epoch this attempt trains)."""
@@ -70,7 +81,7 @@ def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifac
     trial.set_user_attr("elbo_convention", config.elbo_convention)  # the units of every L the trial records
     trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
     trial.set_user_attr("resumed_from_epoch", resume.epochs_done if resume else 0)
-    recorder = Recorder(trial)
+    recorder = Recorder(trial, intermediate=len(plan.objectives) == 1)
     for stats in epochs_of(resume) if resume else ():
         recorder(stats)
     wall, cpu = time.perf_counter(), time.process_time()
@@ -85,26 +96,54 @@ def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifac
         raise
     # Not saved on KeyboardInterrupt: the trial is requeued, and its retry must not inherit a partial series.
     save()
-    return objective(recorder.series()["image_distance"], plan.objective_epochs)
+    return objective_values(plan, recorder.series()["image_distance"], recorder.cost)
 
 
 def objective(image_distances: list[float], last: int) -> float:
     return float(np.mean(image_distances[-last:]))
 
 
+def objective_values(plan: StudyPlan, image_distances: list[float], cost: dict) -> list[float]:
+    """The trial's values, one per objective of the plan, in its order."""
+    return [objective(image_distances, plan.objective_epochs) if name == "distance" else
+            cost_value(name, cost, plan.profile) for name in plan.objectives]
+
+
+def cost_value(name: str, cost: dict, profile: str) -> float:
+    """Objective `name` (cost or cpu) of a run at `profile`, from its `cost` user attribute."""
+    if name == "cost":
+        return (cost["grad_updates"] + cost["env_steps"]) / count_scale(profile)
+    return float(cost["cpu_s"])
+
+
+def parse_objectives(text: str) -> tuple[str, ...]:
+    """`distance`, or `distance,cost` / `distance,cpu` (a multi-objective study); ValueError otherwise.
+    The distance comes first: confirm, the progress lines and the reports read it as values[0]."""
+    names = tuple(name.strip() for name in text.split(","))
+    costs = [name for name in OBJECTIVES if name != "distance"]
+    if names[0] != "distance" or len(names) > 2 or not set(names[1:]) <= set(costs):
+        raise ValueError(f"--objectives {text!r}: choose distance, or distance and one of {', '.join(costs)} "
+                         f"(e.g. distance,cost)")
+    return names
+
+
 class Recorder:
     """The trainer callback: intermediate values every epoch, the rest when the trial ends."""
 
-    def __init__(self, trial: optuna.Trial):
+    def __init__(self, trial: optuna.Trial, intermediate: bool):
         self.trial = trial
+        self.intermediate = intermediate
         self.rows: list[dict] = []
         self.positions: list[np.ndarray] = []
         self.goal_positions: list[np.ndarray] = []
+        self.cost: dict = {}
 
     def __call__(self, stats: EpochStats) -> None:
         self.rows.append({key: _plain(value) for key, value in stats.row().items()})
         self.positions.append(stats.positions)
         self.goal_positions.append(stats.goal_positions)
+        if not self.intermediate:  # Optuna keeps intermediate values, and prunes, in single-objective studies only
+            return
         self.trial.report(stats.image_distance, stats.epoch)
         if self.trial.should_prune():
             raise optuna.TrialPruned(f"pruned after epoch {stats.epoch}")
@@ -116,13 +155,14 @@ class Recorder:
         series = self.series()
         sizes, nbytes = series.get("buffer_size", [0]), series.get("buffer_bytes", [0])
         self.trial.set_user_attr("series", series)
-        self.trial.set_user_attr("cost", {
+        self.cost = {
             "env_steps": series.get("env_steps", [0])[-1],
             "grad_updates": series.get("grad_updates", [0])[-1],
             "peak_buffer_transitions": max(sizes), "mean_buffer_transitions": float(np.mean(sizes)),
             "peak_buffer_bytes": max(nbytes), "mean_buffer_bytes": float(np.mean(nbytes)),
             "wall_s": wall_s, "cpu_s": cpu_s,
-        })
+        }
+        self.trial.set_user_attr("cost", self.cost)
         if not self.rows:
             return
         with tempfile.TemporaryDirectory() as folder:

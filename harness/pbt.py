@@ -195,7 +195,7 @@ def _record(study: optuna.Study, target: StorageTarget, plan: StudyPlan, state: 
     trial.set_user_attr("config", state.config)
     trial.set_user_attr("elbo_convention", state.config["elbo_convention"])
     trial.set_user_attr("member", member)
-    recorder = Recorder(trial)
+    recorder = Recorder(trial, intermediate=True)
     epochs = epochs_of(state)
     for stats in epochs:
         recorder(stats)
