@@ -473,8 +473,8 @@ def gather_pareto(catalog: Catalog, profile: str) -> ParetoFigure:
                 continue
             markers = ()
             if env in confirms:
-                ref, runs = confirms[env]
-                refs.append(ref)
+                confirm_refs, runs = confirms[env]  # with the PBT study's members, a third method's point
+                refs.extend(confirm_refs)
                 markers = tuple(Marker(m, len(rs), _stat([r.value for r in rs]),
                                        _stat([cost_value(objective, r.cost, profile) for r in rs]))
                                 for m, rs in by_method(tuple(r for r in runs if r.cost)).items())
