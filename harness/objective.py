@@ -12,6 +12,9 @@ raised); as intermediate values (single-objective studies) the image distance of
 artifact the evaluation trajectories (`trajectories.npz`, id in the user attribute trajectories_artifact).
 Trials with the same env, seed and VAE settings share one pretrained VAE (rig.pretrain_cache), kept in
 the artifact folder's `pretrained/` for every worker of the study.
+A retried trial (its worker died, or was interrupted) resumes from the checkpoint its earlier attempt
+saved after its last epoch; its series is then the whole run's, and resumed_from_epoch says where this
+attempt began (0: from the start). Its cost's wall_s and cpu_s count this attempt only.
 """
 
 from __future__ import annotations
@@ -29,9 +32,10 @@ from optuna.artifacts import FileSystemArtifactStore, upload_artifact
 
 from harness.definition import TPE_METHODS, Counts, count_scale, scaled_counts
 from harness.plan import StudyPlan
+from rig.checkpoint import TrainerState
 from rig.config import TrainConfig, make_config
 from rig.pretrain_cache import PretrainCache
-from rig.trainer import EpochStats, train
+from rig.trainer import EpochStats, epochs_of, train
 
 TRAJECTORIES = "trajectories.npz"
 OBJECTIVES: dict[str, str] = {
@@ -67,19 +71,26 @@ def _configure(trial: optuna.Trial, plan: StudyPlan, threads: int, device: str) 
 
 
 def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifactStore, threads: int,
-              device: str = "cpu", pretrain_cache: PretrainCache | None = None) -> list[float]:
+              device: str = "cpu", pretrain_cache: PretrainCache | None = None, checkpoint: Path | None = None,
+              resume: TrainerState | None = None) -> list[float]:
+    """`pretrain_cache`: where pretrained VAEs are shared; `checkpoint`: the file the run's state is saved to
+    after every epoch; `resume`: the state an earlier attempt of this trial saved, whose epochs open the
+    recorded series (user attribute resumed_from_epoch: the first epoch this attempt trains)."""
     config = _configure(trial, plan, threads, device)
     trial.set_user_attr("config", dataclasses.asdict(config))
     trial.set_user_attr("elbo_convention", config.elbo_convention)  # the units of every L the trial records
     trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
-    recorder = _Recorder(trial, intermediate=len(plan.objectives) == 1)
+    trial.set_user_attr("resumed_from_epoch", resume.epochs_done if resume else 0)
+    recorder = Recorder(trial, intermediate=len(plan.objectives) == 1)
+    for stats in epochs_of(resume) if resume else ():
+        recorder(stats)
     wall, cpu = time.perf_counter(), time.process_time()
 
     def save():
         recorder.save(artifacts, wall_s=time.perf_counter() - wall, cpu_s=time.process_time() - cpu)
 
     try:
-        train(config, recorder, pretrain_cache)
+        train(config, recorder, pretrain_cache, checkpoint, resume)
     except Exception:  # pruned, NaN, out of memory, ...: the epochs done are kept; the worker records why
         save()
         raise
@@ -116,7 +127,7 @@ def parse_objectives(text: str) -> tuple[str, ...]:
     return names
 
 
-class _Recorder:
+class Recorder:
     """The trainer callback: intermediate values every epoch, the rest when the trial ends."""
 
     def __init__(self, trial: optuna.Trial, intermediate: bool):

@@ -37,6 +37,8 @@ LOCK_TIMEOUT_S = 300
 """how long a worker waits for the claim lock, held for milliseconds, before it gives up with an error"""
 PRETRAINED = "pretrained"
 """the artifact folder's subfolder of pretrained VAEs (rig.pretrain_cache)"""
+CHECKPOINTS = "checkpoints"
+"""the artifact folder's subfolder of running trials' checkpoints (rig.checkpoint)"""
 ARTIFACTS_ATTR = "artifacts"
 """the study user attribute naming the artifact folder of its trials (absolute), for the reports"""
 STORAGE_VAR = "RIG_AUTOTUNE_STORAGE"
@@ -110,6 +112,12 @@ class StorageTarget:
     def artifact_store(self) -> FileSystemArtifactStore:
         self.artifacts.mkdir(parents=True, exist_ok=True)
         return FileSystemArtifactStore(str(self.artifacts))
+
+    @property
+    def checkpoints(self) -> Path:
+        """Folder of the running trials' checkpoints, `<study>/trial-<number>.pt`: inside the artifact
+        folder, so that workers on other machines that share it resume each other's trials."""
+        return self.artifacts / CHECKPOINTS
 
     def pretrain_cache(self) -> PretrainCache:
         """Pretrained VAEs shared by the study's trials, beside their artifacts (derived data: safe to delete)."""

@@ -405,12 +405,12 @@ def test_the_trial_callback_honours_a_pruner(tmp_path):
 def test_a_trial_that_raises_is_failed_with_its_reason_and_the_worker_goes_on(tmp_path, monkeypatch):
     real_train = objective_module.train
 
-    def nan_at_epoch_1(config, callback, pretrain_cache):
+    def nan_at_epoch_1(config, callback, *rest):
         def failing(stats):
             callback(stats)
             if stats.epoch == 1:
                 raise NonFiniteLossError("epoch 1: the Q loss is nan")
-        return real_train(config, failing, pretrain_cache)
+        return real_train(config, failing, *rest)
 
     monkeypatch.setattr(objective_module, "train", nan_at_epoch_1)
     target = resolve("nowall", str(tmp_path / "nan.db"), None, None, must_exist=False)
