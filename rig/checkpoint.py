@@ -50,13 +50,18 @@ class TrainerState:
 
 
 def save(state: TrainerState, path: Path) -> None:
-    """Writes `state` to `path` atomically (a temporary file in the same folder, then os.replace)."""
+    """Writes `state` to `path` atomically (see write_atomically)."""
+    write_atomically({"format": FORMAT, **dataclasses.asdict(state)}, path)
+
+
+def write_atomically(contents: dict, path: Path) -> None:
+    """`torch.save` of tensors and plain values to a temporary file in `path`'s folder, then os.replace."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}{TMP_SUFFIX}")
     try:
         with tmp.open("wb") as handle:
-            torch.save({"format": FORMAT, **dataclasses.asdict(state)}, handle)
+            torch.save(contents, handle)
             handle.flush()
             os.fsync(handle.fileno())  # on disk before the rename, so a power cut cannot leave an empty file
         os.replace(tmp, path)

@@ -7,7 +7,7 @@ bit for bit as if it had pretrained itself (a test compares whole runs): the VAE
 state, the held-out L, the torch random state after pretraining, and the exploration env's random
 state after rendering the goal images (its reset draws everything else afresh).
 
-One file per key, written to a temporary name and renamed, loaded with `torch.load(weights_only=True)`
+One file per key, written atomically (rig.checkpoint.write_atomically), loaded with `torch.load(weights_only=True)`
 (tensors and plain values only, never pickled objects). A file lock per key makes a run wait while
 another computes the same entry, rather than computing it twice. An unreadable file is recomputed.
 """
@@ -17,18 +17,17 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import filelock
 import torch
 
+from rig.checkpoint import write_atomically
 from rig.config import TrainConfig
 from rig.vae import ElboTerms
 
-FORMAT = 1
+FORMAT = 2
 """bumped whenever what pretraining does or what an entry holds changes, so old entries are not used"""
 
 KEY_FIELDS = ("seed", "max_path_length", "threads", "device", "latent_dim", "beta", "elbo_convention", "vae_lr",
@@ -41,10 +40,8 @@ threads can change the order of a sum and so the last bits"""
 class Pretrained:
     """The state a run is in right after pretraining its VAE."""
 
-    vae: dict
-    """the VAE's state_dict"""
-    optimizer: dict
-    """its Adam's state_dict"""
+    trainer: dict
+    """VAETrainer.state_dict(): the VAE and its Adam"""
     terms: ElboTerms
     """held-out L of the pretrained VAE"""
     torch_rng: torch.Tensor
@@ -78,20 +75,11 @@ class PretrainCache:
             return None
         try:
             saved = torch.load(path, weights_only=True)
-            return Pretrained(vae=saved["vae"], optimizer=saved["optimizer"], terms=ElboTerms(**saved["terms"]),
-                              torch_rng=saved["torch_rng"], cuda_rng=saved["cuda_rng"], env_rng=saved["env_rng"])
+            return Pretrained(trainer=saved["trainer"], terms=ElboTerms(**saved["terms"]), torch_rng=saved["torch_rng"],
+                              cuda_rng=saved["cuda_rng"], env_rng=saved["env_rng"])
         except Exception:  # noqa: BLE001 - truncated, foreign or old: recomputed and replaced
             return None
 
     def store(self, entry: str, pretrained: Pretrained) -> None:
-        saved = {**{f.name: getattr(pretrained, f.name) for f in dataclasses.fields(Pretrained)},
-                 "terms": dataclasses.asdict(pretrained.terms)}
-        handle, temporary = tempfile.mkstemp(dir=self.folder, prefix=f".{entry}.")
-        os.close(handle)
-        try:
-            torch.save(saved, temporary)
-            os.replace(temporary, self.folder / f"{entry}.pt")
-        finally:
-            if os.path.exists(temporary):
-                os.unlink(temporary)
-
+        write_atomically({**{f.name: getattr(pretrained, f.name) for f in dataclasses.fields(Pretrained)},
+                          "terms": dataclasses.asdict(pretrained.terms)}, self.folder / f"{entry}.pt")

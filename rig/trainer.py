@@ -143,13 +143,12 @@ def _pretrained(trainer: VAETrainer, env: gym.Env, config: TrainConfig, env_name
         if found is None:
             terms = _pretrain_vae(trainer, _goal_images(env, config.vae_pretrain_images), config, rng)
             cache.store(entry, Pretrained(
-                vae=trainer.vae.state_dict(), optimizer=trainer.optimizer.state_dict(), terms=terms,
+                trainer=trainer.state_dict(), terms=terms,
                 torch_rng=torch.get_rng_state(),
                 cuda_rng=torch.cuda.get_rng_state(device) if device.type == "cuda" else None,
                 env_rng=env.unwrapped.np_random.bit_generator.state))
             return terms
-    trainer.vae.load_state_dict(found.vae)
-    trainer.optimizer.load_state_dict(found.optimizer)
+    trainer.load_state_dict(found.trainer)
     torch.set_rng_state(found.torch_rng)
     if device.type == "cuda":
         torch.cuda.set_rng_state(found.cuda_rng, device)
