@@ -1,5 +1,6 @@
-"""Experiment E1: does -beta-ELBO track the diversity of the images? (SPEC section 5; the paper's figures
-"explain_kl_change" and "explain_elbo_on_RIG").
+"""Experiment E1: does -beta-ELBO track the diversity of the images? (SPEC section 5)
+
+The paper's figures "explain_kl_change" and "explain_elbo_on_RIG".
 
 Classes half: a beta-VAE trains under a class curriculum: digits {0, 1}, one class added every K epochs
 up to {0..9}, then one removed every K epochs back to {0, 1}. Every stage's train and test sets hold ten

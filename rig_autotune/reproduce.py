@@ -1,12 +1,12 @@
-"""`make reproduce [PROFILE=quick]`: every experiment of SPEC section 5 at one profile, in order, into
-results/<profile>/, then the report; a rerun resumes where the last one stopped.
+"""`make reproduce [PROFILE=quick]`: SPEC section 5's experiments into results/PROFILE/, then the report.
 
-Each step is one of the project's own commands, which also works on its own and itself resumes: E1
-(`python -m experiments.elbo_diversity`), then per env of E2 the two TPE studies (`rig-autotune study`)
-and the confirmation runs (`rig-autotune confirm`, whose push runs also give E3's coverage), then the
-curricula of E4 (`rig-autotune confirm` on their given values), then `python -m reports`. A step whose
-trials are all stored is skipped. Before each step a line gives the plan's progress in trials and an ETA
-from the mean duration of the trials stored so far.
+The experiments run in order at one profile; a rerun resumes where the last one stopped. Each step is one of
+the project's own commands, which also works on its own and itself resumes: E1 (`python -m
+experiments.elbo_diversity`), then per env of E2 the two TPE studies (`rig-autotune study`) and the
+confirmation runs (`rig-autotune confirm`, whose push runs also give E3's coverage), then the curricula of E4
+(`rig-autotune confirm` on their given values), then `python -m reports`. A step whose trials are all stored
+is skipped. Before each step a line gives the plan's progress in trials and an ETA from the mean duration of
+the trials stored so far.
 """
 
 from __future__ import annotations

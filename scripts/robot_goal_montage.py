@@ -1,5 +1,6 @@
-"""Montages of 16 goal images (resets at seeds 0-15) of each robot env, at the default camera, each 48x48
-image scaled up 6x (nearest pixel) so that a person sees what the VAE sees.
+"""Montages of 16 goal images (resets at seeds 0-15) of each robot env, as a person would see the VAE's.
+
+Each 48x48 image is at the default camera, scaled up 6x (nearest pixel).
 
     .venv/bin/python scripts/robot_goal_montage.py [--out results]   # results/robot-goals-<task>.png
 """
