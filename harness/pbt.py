@@ -99,6 +99,7 @@ def run_pbt(target: StorageTarget, definition: StudyDefinition, profile: str, se
     folder = target.artifacts / "pbt" / name
     trainable = tune.with_resources(tune.with_parameters(_member, plan=plan, settings=settings), {"cpu": 1})
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # Ray reports usage to its makers unless told not to
+    os.environ["RAY_CHDIR_TO_TRIAL_DIR"] = "1"  # each member in a working folder of its own (_member)
     # A small object store: only configs and metrics travel through it (checkpoints go through files).
     ray.init(num_cpus=settings.concurrent, object_store_memory=OBJECT_STORE_BYTES, include_dashboard=False,
              configure_logging=False, log_to_driver=False)
@@ -167,7 +168,9 @@ def _member(params: dict, plan: StudyPlan, settings: PbtSettings) -> None:
     config = make_config(plan.profile, env=plan.env, mode="fixed", seed=seed, epochs=plan.epochs,
                          threads=settings.threads,
                          **scaled_counts(Counts(params["N_e"], params["N_b"], params["N_theta"]), plan.profile))
-    work = Path(tune.get_context().get_trial_dir())  # a restarted member gets the same folder
+    # Ray's working folder of this trial (the process's cwd): the trainer rewrites its state there every
+    # epoch, so it must not be the trial folder, which Ray copies to its storage now and then.
+    work = Path.cwd()
     distances = [stats.image_distance for stats in epochs_of(resume)] if resume is not None else []
 
     def report(stats) -> None:
