@@ -171,7 +171,8 @@ def _c6(catalog: Catalog, profile: str) -> Claim:
     paper = ("In the curricula, auto-tuning raises its counts after each switch of env and learns faster than "
              "fixed counts (Fig. 6).")
     rule = ("per switch at epoch e: auto-tuning's mean N_e at e + 1 (the first count set from the new env's L) > at e; "
-            "and its mean image distance over the new stage < the fixed counts'")
+            "and its mean image distance over the new stage is below the fixed counts' by more than the difference's "
+            "standard error (each method's std over its runs, averaged over the stage's epochs, / sqrt(runs))")
     evidence, held, missing = [], [], []
     for curriculum in CURRICULA:
         try:
@@ -190,10 +191,12 @@ def _c6(catalog: Catalog, profile: str) -> Claim:
                 continue
             before, after = n_e[xi].mean[start], n_e[xi].mean[start + 1]
             ours, theirs = (float(np.mean(distance[m].mean[start:end])) for m in (xi, fixed))
-            held += [after > before, ours < theirs]
+            # A gap within the seeds' noise is no evidence of faster learning.
+            error = float(np.sqrt(sum(np.mean(distance[m].std[start:end]) ** 2 / distance[m].runs for m in (xi, fixed))))
+            held += [after > before, theirs - ours > error]
             evidence.append(f"{curriculum} → {name} (epoch {start}): {_mark(held[-2])} N_e {before:,.0f} → {after:,.0f}; "
                             f"{_mark(held[-1])} image distance over the stage {ours:.2f} (auto-tuning) vs {theirs:.2f} "
-                            f"(fixed), n={n_e[xi].runs}/{n_e[fixed].runs}")
+                            f"(fixed), standard error {error:.2f}, n={n_e[xi].runs}/{n_e[fixed].runs}")
     return Claim("C6", paper, rule, tuple(evidence), _verdict(held), "; ".join(missing))
 
 
