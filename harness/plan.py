@@ -21,6 +21,10 @@ Kind = Literal["tpe", "confirm", "pbt"]
 PLAN_ATTR = "plan"
 
 
+DISTANCE_ONLY: tuple[str, ...] = ("distance",)
+"""a single-objective study's objectives, and those of every plan stored before multi-objective studies"""
+
+
 @dataclass(frozen=True)
 class StudyPlan:
     """The resolved settings of one study; every field is stored with it."""
@@ -52,13 +56,13 @@ class StudyPlan:
     """search range of xi"""
     heartbeat_s: int
     """heartbeat interval of running trials; a trial silent for 3x this long is failed and retried"""
-    objectives: tuple[str, ...] = ("distance",)
+    objectives: tuple[str, ...] = DISTANCE_ONLY
     """what the trials minimise (harness.objective.OBJECTIVES), the image distance first; more than one:
     a multi-objective study, whose best trials are a Pareto front"""
 
     @classmethod
     def create(cls, definition: StudyDefinition, kind: Kind, mode: Mode | None, profile: str, budget: int,
-               heartbeat_s: int, objectives: tuple[str, ...] = ("distance",)) -> StudyPlan:
+               heartbeat_s: int, objectives: tuple[str, ...] = DISTANCE_ONLY) -> StudyPlan:
         return cls(kind=kind, env=definition.env, profile=profile, mode=mode, budget=budget, seed=definition.seed,
                    epochs=scaled_epochs(definition, profile), objective_epochs=definition.objective_epochs,
                    n_e=definition.n_e, n_b=definition.n_b, n_theta=definition.n_theta, xi=definition.xi,
@@ -76,7 +80,7 @@ class StudyPlan:
         if PLAN_ATTR not in study.user_attrs:
             raise ValueError(f"study {study.study_name} was not created by rig-autotune (it has no plan)")
         values = dict(study.user_attrs[PLAN_ATTR])
-        values.setdefault("objectives", ("distance",))  # stored before multi-objective studies existed
+        values.setdefault("objectives", DISTANCE_ONLY)
         for name in ("n_e", "n_b", "n_theta", "xi", "objectives"):  # the storage gives JSON lists back
             values[name] = tuple(values[name])
         return cls(**values)
@@ -88,7 +92,7 @@ class StudyPlan:
                 and getattr(self, f.name) != getattr(other, f.name)]
 
 
-def study_name(env: str, mode_or_confirm: str, profile: str, objectives: tuple[str, ...] = ("distance",)) -> str:
+def study_name(env: str, mode_or_confirm: str, profile: str, objectives: tuple[str, ...] = DISTANCE_ONLY) -> str:
     """`<env>-fixed-<profile>`, `<env>-autotune-<profile>`, `<env>-confirm-<profile>` and `<env>-pbt-<profile>`; a multi-objective
     study `<env>-<mode>-mo-<cost>-<profile>` (e.g. nowall-fixed-mo-cost-quick), so that it never shares a
     name, and so a DB entry, with the single-objective study of the same space."""

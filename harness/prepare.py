@@ -19,12 +19,12 @@ from optuna.trial import TrialState
 
 from harness.definition import GIVEN, OPTUNA_BEST, Counts, Mode, StudyDefinition
 from harness.objective import OBJECTIVES
-from harness.plan import PLAN_ATTR, StudyPlan, Tally, study_name
+from harness.plan import DISTANCE_ONLY, PLAN_ATTR, StudyPlan, Tally, study_name
 from harness.storage import StorageTarget, load_study
 
 
 def prepare_tpe(target: StorageTarget, definition: StudyDefinition, modes: list[Mode], profile: str,
-                budget: int, heartbeat_s: int, objectives: tuple[str, ...] = ("distance",)) -> list[str]:
+                budget: int, heartbeat_s: int, objectives: tuple[str, ...] = DISTANCE_ONLY) -> list[str]:
     """The TPE studies' names; each is created once, with its plan. A rerun may change only the budget."""
     plans = {study_name(definition.env, mode, profile, objectives):
              StudyPlan.create(definition, "tpe", mode, profile, budget, heartbeat_s, objectives) for mode in modes}

@@ -18,6 +18,7 @@ from experiments.elbo_diversity import ROBOT_VARIABLES
 from harness.definition import (GIVEN, LIMITED_BASELINES, OPTUNA_BEST, PBT_METHOD, TPE_METHODS, PaperResult,
                                 count_scale, load)
 from harness.objective import OBJECTIVES, cost_value
+from harness.plan import DISTANCE_ONLY
 from reports.catalog import Catalog, Run, StudyRef, complete_runs, load_trajectories
 from rig.envs import CURRICULA, ENV_IDS
 
@@ -258,7 +259,7 @@ def _env_order(envs) -> list[str]:
 
 def objectives(ref: StudyRef) -> tuple[str, ...]:
     """What a harness study minimises (a plan stored before multi-objective studies: the distance)."""
-    return tuple(ref.plan.get("objectives", ("distance",)))
+    return tuple(ref.plan.get("objectives", DISTANCE_ONLY))
 
 
 def _harness_studies(catalog: Catalog, profile: str, kind: str, curricula: bool,
