@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -160,29 +161,44 @@ def _epoch_share_lines(profile: str = "quick", device: str = "cpu", threads: int
 
 def _trial_lines(threads: int = 1) -> list[str]:
     """CPU seconds of one quick trial (nowall, fixed mode at quick's reference counts) that pretrains its
-    VAE, and of the same trial again, which finds the VAE in the cache (the same run, bit for bit)."""
+    VAE, of the same trial again, which finds the VAE in the cache (the same run, bit for bit), and, where
+    the CPU computes bfloat16 natively, of the trial with the VAE in bfloat16 (pretraining too; SAC's
+    bfloat16 is slower at quick's sizes, the SAC lines above show)."""
     import tempfile
 
+    from rig import precision
     from rig.config import make_config
     from rig.pretrain_cache import PretrainCache
     from rig.trainer import train
 
     config = make_config("quick", mode="fixed", threads=threads)
+    runs = [config, config]
+    if precision.native("cpu"):
+        runs.append(dataclasses.replace(config, vae_bf16=True))
     with tempfile.TemporaryDirectory() as folder:
-        cache, cpu = PretrainCache(folder), []
-        for _ in range(2):
+        cache, cpu, results = PretrainCache(folder), [], []
+        for run_config in runs:
             start = time.process_time()
-            ran = train(config, pretrain_cache=cache).epochs
+            results.append(train(run_config, pretrain_cache=cache))
             cpu.append(time.process_time() - start)
+    ran = results[1].epochs
     phases = {p[:-2]: sum(getattr(e, p) for e in ran) for p in ("explore_s", "update_s", "eval_s", "vae_s")}
     shares = ", ".join(f"{name} {seconds:.1f} s" for name, seconds in phases.items())
     # A TPE trial k shares its seed with the other study's trial k; a confirmation seed serves 5 methods.
     studies = 0.5 * cpu[0] + 0.5 * cpu[1]
     confirm = 0.2 * cpu[0] + 0.8 * cpu[1]
-    return [f"quick trial (nowall, fixed, N_e = N_theta = 300, N_b = 30,000): {cpu[0]:5.1f} CPU-s pretraining its VAE, "
-            f"{cpu[1]:5.1f} CPU-s from the cache ({cpu[0] / cpu[1]:.2f}x); epochs' wall: {shares}",
-            f"expected CPU-s per trial with the cache: {studies:5.1f} in a pair of TPE studies (half the trials "
-            f"pretrain), {confirm:5.1f} in a confirmation study (a fifth), against {cpu[0]:5.1f} without it"]
+    lines = [f"quick trial (nowall, fixed, N_e = N_theta = 300, N_b = 30,000): {cpu[0]:5.1f} CPU-s pretraining its VAE, "
+             f"{cpu[1]:5.1f} CPU-s from the cache ({cpu[0] / cpu[1]:.2f}x); epochs' wall: {shares}",
+             f"expected CPU-s per trial with the cache: {studies:5.1f} in a pair of TPE studies (half the trials "
+             f"pretrain), {confirm:5.1f} in a confirmation study (a fifth), against {cpu[0]:5.1f} without it"]
+    if len(cpu) < 3:
+        return lines + ["quick trial in bfloat16: skipped, this CPU has no AMX or AVX-512 BF16 (it would only be slower)"]
+    fp32, bf16 = results[0], results[2]
+    final = [sum(e.image_distance for e in r.epochs[-3:]) / 3 for r in (fp32, bf16)]
+    return lines + [f"quick trial with the VAE in bfloat16 (pretraining it): {cpu[2]:5.1f} CPU-s against "
+                    f"float32's {cpu[0]:5.1f} ({cpu[0] / cpu[2]:.2f}x); pretrained L {bf16.pretrain.neg_elbo:,.0f} "
+                    f"vs {fp32.pretrain.neg_elbo:,.0f}, image distance over the last 3 epochs {final[1]:.2f} vs "
+                    f"{final[0]:.2f} (one seed: training in bfloat16 takes another path)"]
 
 
 def run(threads: int = 1) -> list[str]:

@@ -108,6 +108,8 @@ class TrainConfig:
     """multiplies r = -||z(s') - z_g||"""
     sac_bf16: bool = False
     """SAC's matrix products in bfloat16 (several times faster on CPUs with AMX; float32 weights)"""
+    vae_bf16: bool = False
+    """the VAE's convolutions and hidden layers in bfloat16 (faster on CPUs with AMX; float32 weights, heads and L)"""
 
     # --- goal relabelling (SPEC section 3) ---
     relabel_rollout: float = 0.2

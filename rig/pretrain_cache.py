@@ -55,6 +55,8 @@ class Pretrained:
 def key(config: TrainConfig, env_name: str) -> str:
     values = {name: getattr(config, name) for name in KEY_FIELDS}
     values.update(env=env_name, torch=torch.__version__, format=FORMAT)
+    if config.vae_bf16:  # named only when set, so that the float32 entries stored before it keep their keys
+        values["vae_bf16"] = True
     return hashlib.sha256(json.dumps(values, sort_keys=True).encode()).hexdigest()[:24]
 
 

@@ -13,6 +13,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from rig import precision
 from rig.buffer import Batch
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
@@ -31,13 +32,6 @@ class EnsembleLinear(nn.Module):
         return torch.baddbmm(self.bias, x, self.weight)
 
 
-def _float32_head(head: nn.Module, hidden: torch.Tensor) -> torch.Tensor:
-    """The output layer in float32 even under bfloat16 autocast: bfloat16 keeps 3 significant digits,
-    so a Q near -150 would move in steps of 1.0, coarser than the TD errors that carry learning."""
-    with torch.autocast(hidden.device.type, enabled=False):
-        return head(hidden.float())
-
-
 class TwinQ(nn.Module):
     """Q_1, Q_2 (s, g, a) -> (2, B)."""
 
@@ -52,7 +46,9 @@ class TwinQ(nn.Module):
 
     def forward(self, state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         x = torch.cat([state, action], dim=1)
-        return _float32_head(self.head, self.hidden(x.expand(2, *x.shape))).squeeze(-1)
+        # The output layer in float32 under bfloat16: a Q near -150 would otherwise move in steps of 1.0,
+        # coarser than the TD errors that carry learning.
+        return precision.float32(self.head, self.hidden(x.expand(2, *x.shape))).squeeze(-1)
 
 
 class TanhGaussianPolicy(nn.Module):
@@ -66,7 +62,7 @@ class TanhGaussianPolicy(nn.Module):
         self.head = nn.Linear(sizes[-1], 2 * action_dim)
 
     def _mean_log_std(self, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return _float32_head(self.head, self.hidden(state)).chunk(2, dim=-1)
+        return precision.float32(self.head, self.hidden(state)).chunk(2, dim=-1)
 
     def forward(self, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """a ~ tanh(N(mu, sigma)) with its log-probability (change of variables through tanh)."""
@@ -130,7 +126,7 @@ class SAC:
     def _precision(self):
         """bfloat16 matrix products in the hidden layers (output layers, losses, weights, gradients and
         Adam stay float32): several times faster on CPUs with AMX or AVX-512 BF16, and on GPUs."""
-        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.bf16)
+        return precision.bfloat16(self.device, self.bf16)
 
     @torch.no_grad()
     def act(self, z_s: torch.Tensor, z_g: torch.Tensor, deterministic: bool = False) -> torch.Tensor:

@@ -125,7 +125,8 @@ def _start(config: TrainConfig, env_name: str, cache: PretrainCache | None = Non
     torch.manual_seed(config.seed)
     buffer_rng, goal_rng, vae_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(config.seed).spawn(3))
     env, eval_env = _make_envs(env_name, config, stage=0)
-    vae = ConvVAE(config.latent_dim).to(config.device)  # built on the CPU: the same weights on every device
+    # Built on the CPU and then moved: the same weights on every device.
+    vae = ConvVAE(config.latent_dim, config.vae_bf16).to(config.device)
     vae_trainer = VAETrainer(vae, config.beta, config.vae_lr, config.elbo_convention)
     terms = _pretrained(vae_trainer, env, config, env_name, vae_rng, cache)
     return _Start(buffer_rng, goal_rng, env, eval_env, vae_trainer, terms)
@@ -164,6 +165,9 @@ def pretrain(config: TrainConfig) -> ElboTerms:
     setup.eval_env.close()
     return setup.pretrain
 
+
+_DEFAULTS = dataclasses.asdict(TrainConfig())
+"""what a field added since a checkpoint was saved meant before it existed"""
 
 RESUMABLE = frozenset({"epochs", "threads", "n_e", "n_b", "n_theta", "xi"})
 """the config fields in which a resumed run may differ from the one that saved the state: its length,
@@ -293,9 +297,9 @@ def _fresh(config: TrainConfig, schedule: tuple[tuple[int, str], ...], cache: Pr
 
 def _resumed(config: TrainConfig, schedule: tuple[tuple[int, str], ...], state: TrainerState) -> _Run:
     """The run that saved `state`, rebuilt; CheckpointError with one line if `state` does not fit `config`."""
-    saved = dataclasses.asdict(config)
-    differences = [f"{name} {state.config.get(name)!r}, not {value!r}" for name, value in saved.items()
-                   if name not in RESUMABLE and state.config.get(name) != value]
+    saved = {**_DEFAULTS, **state.config}
+    differences = [f"{name} {saved[name]!r}, not {value!r}" for name, value in dataclasses.asdict(config).items()
+                   if name not in RESUMABLE and saved[name] != value]
     if differences:
         raise CheckpointError(f"the checkpoint was saved by a run with other settings: {'; '.join(differences)}")
     if not 1 <= state.epochs_done <= config.epochs:
@@ -308,8 +312,8 @@ def _resumed(config: TrainConfig, schedule: tuple[tuple[int, str], ...], state: 
     env, eval_env = _make_envs(env_name, config, stage)
     try:
         action_dim = int(np.prod(env.action_space.shape))
-        vae_trainer = VAETrainer(ConvVAE(config.latent_dim).to(config.device), config.beta, config.vae_lr,
-                                 config.elbo_convention)
+        vae_trainer = VAETrainer(ConvVAE(config.latent_dim, config.vae_bf16).to(config.device), config.beta,
+                                 config.vae_lr, config.elbo_convention)
         vae_trainer.load_state_dict(state.vae)
         sac = _new_sac(config, action_dim)
         sac.load_state_dict(state.sac)

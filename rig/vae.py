@@ -24,6 +24,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from rig import precision
+
 IMAGE_SHAPE = (3, 48, 48)
 MIN_LOGVAR = math.log(1e-3)
 
@@ -74,9 +76,12 @@ def to_tensor(frames: np.ndarray | torch.Tensor, device: torch.device | str = "c
 
 
 class ConvVAE(nn.Module):
-    def __init__(self, latent_dim: int = 4):
+    """`bf16`: the convolutions and the hidden linear layers in bfloat16 (rig.precision); the heads of
+    q(z|x), the decoder's output, L and every weight stay float32. L moves by well under 1% (tests)."""
+
+    def __init__(self, latent_dim: int = 4, bf16: bool = False):
         super().__init__()
-        self.latent_dim = latent_dim
+        self.latent_dim, self.bf16 = latent_dim, bool(bf16)
         self.encoder = nn.Sequential(
             nn.Conv2d(3, 16, 5, stride=3), nn.ReLU(),  # 48 -> 15
             nn.Conv2d(16, 32, 3, stride=2), nn.ReLU(),  # 15 -> 7
@@ -96,14 +101,16 @@ class ConvVAE(nn.Module):
 
     def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(mu, logvar) of q(z|x); logvar >= log(1e-3) keeps the posterior from collapsing."""
-        h = self.encoder(x)
-        return self.fc_mu(h), MIN_LOGVAR + self.fc_logvar(h).abs()
+        with precision.bfloat16(x.device, self.bf16):
+            h = self.encoder(x)
+            return precision.float32(self.fc_mu, h), MIN_LOGVAR + precision.float32(self.fc_logvar, h).abs()
 
     def decode(self, z: torch.Tensor) -> torch.Tensor:
         """x_hat clamped to [0, 1]. The clamp passes gradients straight through: with a plain clamp,
         once the white background drives outputs above 1 the object's pixels get no gradient and
         the decoder never learns to draw it."""
-        raw = self.decoder(z)
+        with precision.bfloat16(z.device, self.bf16):
+            raw = self.decoder(z).float()
         return raw + (raw.clamp(0.0, 1.0) - raw).detach()
 
     def forward(self, x: torch.Tensor, sample: bool = True):

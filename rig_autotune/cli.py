@@ -37,7 +37,8 @@ def _add_train(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1; 0: torch's default)")
     p.add_argument("--bf16", action="store_true",
-                   help="SAC's matrix products in bfloat16: several times faster at the paper's sizes on CPUs with AMX")
+                   help="SAC's and the VAE's matrix products and convolutions in bfloat16 where the device computes "
+                        "it natively (AMX or AVX-512 BF16 CPUs, GPUs), float32 with a note elsewhere")
     _add_elbo_args(p)
     _add_device_arg(p)
     p.add_argument("--out", type=Path, help="run folder (default: runs/ENV-MODE-PROFILE-sSEED)")
@@ -59,6 +60,7 @@ def _add_device_arg(p) -> None:
 
 
 def _train(args) -> None:
+    from rig import precision
     from rig.device import resolve
     from rig.envs import env_schedule
     from rig.run_dir import RunWriter
@@ -71,10 +73,14 @@ def _train(args) -> None:
         fail("--xi applies to --mode autotune")
     try:
         env_schedule(args.env)
+        device = resolve(args.device)
+        bf16 = args.bf16 and precision.native(device)
+        if args.bf16 and not bf16:
+            print(f"--bf16: {device} does not compute bfloat16 natively (on a CPU: no AMX or AVX-512 BF16), "
+                  f"where it is slower than float32; running float32", file=sys.stderr)
         config = make_config(args.profile, env=args.env, mode=args.mode, xi=args.xi, seed=args.seed,
-                             epochs=args.epochs, threads=args.threads, sac_bf16=args.bf16 or None,
-                             elbo_convention=args.elbo_convention, beta=args.beta, device=resolve(args.device),
-                             **fixed_counts)
+                             epochs=args.epochs, threads=args.threads, sac_bf16=bf16 or None, vae_bf16=bf16 or None,
+                             elbo_convention=args.elbo_convention, beta=args.beta, device=device, **fixed_counts)
         out = args.out or Path("runs") / f"{args.env}-{args.mode}-{args.profile}-s{args.seed}"
         writer = RunWriter(out, config)
     except ValueError as error:

@@ -79,6 +79,18 @@ def test_a_checkpoint_of_other_settings_is_refused_with_one_line(tmp_path):
         train(make_config("smoke", threads=1, seed=1, epochs=1), resume=load(path))
 
 
+def test_a_checkpoint_saved_before_a_field_existed_resumes_with_its_default(tmp_path):
+    config = make_config("smoke", threads=1, mode="fixed", epochs=2)
+    path = tmp_path / "state.pt"
+    with pytest.raises(_Crash):
+        train(config, crash_after(0), checkpoint=path)
+    state = load(path)
+    del state.config["vae_bf16"]  # as saved by the code before the field was added
+    assert [e.epoch for e in train(config, resume=state).epochs] == [0, 1]
+    with pytest.raises(CheckpointError, match=r"other settings: vae_bf16 False, not True$"):
+        train(make_config("smoke", threads=1, mode="fixed", epochs=2, vae_bf16=True), resume=state)
+
+
 def saved_state(tmp_path):
     path = tmp_path / "state.pt"
     with pytest.raises(_Crash):

@@ -40,7 +40,7 @@ def test_runs_that_pretrain_differently_get_their_own_entries(tmp_path, monkeypa
     for config in (base, make_config("smoke", mode="autotune", epochs=1, threads=1, xi=2.0)):
         train(config, pretrain_cache=cache)  # the counts and the mode leave pretraining as it is
     assert len(pretrainings) == 1
-    for other in (dict(seed=1), dict(beta=5.0), dict(vae_pretrain_epochs=1), dict(env="multiwall")):
+    for other in (dict(seed=1), dict(beta=5.0), dict(vae_pretrain_epochs=1), dict(env="multiwall"), dict(vae_bf16=True)):
         assert key(make_config("smoke", **{"mode": "fixed", "epochs": 1, "threads": 1, **other}),
                    other.get("env", "nowall")) != key(base, "nowall")
 

@@ -248,3 +248,17 @@ def test_robot_training_runs(env, epochs, stages, tmp_path):
     assert [r["env"] for r in rows] == stages
     trajectories = np.load(tmp_path / "trajectories.npz")
     assert trajectories["positions"].shape == (epochs, 2, 51, 2)  # end-effector xy per eval step
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_bf16_runs_where_the_device_computes_it_natively_and_float32_with_a_note_elsewhere(native, tmp_path,
+                                                                                           monkeypatch, capsys):
+    from rig import precision
+    from rig_autotune import cli
+
+    monkeypatch.setattr(precision, "native", lambda device: native)
+    cli.main(["train", "--profile", "smoke", "--epochs", "1", "--bf16", "--device", "cpu", "--out", str(tmp_path),
+              "--quiet"])
+    config = json.loads((tmp_path / "config.json").read_text())
+    assert config["sac_bf16"] is config["vae_bf16"] is native
+    assert ("does not compute bfloat16 natively" in capsys.readouterr().err) is not native

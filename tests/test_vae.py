@@ -97,3 +97,23 @@ def test_evaluation_is_deterministic_and_training_lowers_it():
     for _ in range(30):
         trainer.train_step(frames)
     assert trainer.evaluate([frames]).neg_elbo < first.neg_elbo
+
+
+def test_bfloat16_changes_l_by_well_under_a_percent():
+    """The same weights measured in bfloat16 and in float32: L and the latents the rewards use agree closely,
+    and everything the rest of the run sees stays float32."""
+    torch.manual_seed(0)
+    fp32, bf16 = ConvVAE(4), ConvVAE(4, bf16=True)
+    bf16.load_state_dict(fp32.state_dict())
+    frames = np.random.default_rng(0).integers(0, 256, (256, 48, 48, 3), dtype=np.uint8)
+    terms = [VAETrainer(vae, beta=20.0, lr=1e-3).evaluate([frames[:128], frames[128:]]) for vae in (fp32, bf16)]
+    assert abs(terms[1].neg_elbo / terms[0].neg_elbo - 1) < 0.005
+    assert abs(terms[1].kl / terms[0].kl - 1) < 0.01
+    z = [vae.encode_mean(frames) for vae in (fp32, bf16)]
+    assert z[1].dtype == np.float32 and np.abs(z[1] - z[0]).max() < 0.02 * np.abs(z[0]).max()
+    x_hat, mu, logvar = bf16(to_tensor(frames[:8]))
+    assert x_hat.dtype == mu.dtype == logvar.dtype == torch.float32
+    # a training step in bfloat16 lowers L on its batch as float32's does
+    trainer = VAETrainer(bf16, beta=20.0, lr=1e-3)
+    losses = [trainer.train_step(frames[:64]) for _ in range(5)]
+    assert losses[-1] < losses[0]
