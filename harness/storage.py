@@ -12,7 +12,7 @@ import sqlite3
 import tempfile
 import time
 import warnings
-from contextlib import contextmanager, nullcontext
+from contextlib import closing, contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -226,14 +226,24 @@ def _check_sqlite(path: Path, must_exist: bool) -> None:
         if header or must_exist:
             raise ValueError(f"{str(path)!r} is not a SQLite database")
         return  # an empty file: SQLite makes it a database
-    try:
-        with sqlite3.connect(f"{path.as_uri()}?mode=ro", uri=True, timeout=SQLITE_TIMEOUT_S) as connection:
-            tables = {row[0] for row in connection.execute("SELECT name FROM sqlite_master WHERE type='table'")}
-    except sqlite3.Error as error:
-        raise ValueError(f"cannot read database {str(path)!r}: {error}") from None
+    tables = _tables(path)
     # Some of Optuna's tables and nothing else: another process is writing the schema of a new DB right now.
     if not (tables <= _OPTUNA_TABLES or {"studies", "trials", "alembic_version"} <= tables):
         raise ValueError(f"{str(path)!r} is a SQLite database but not an Optuna storage")
+
+
+def _tables(path: Path, attempts: int = 3) -> set[str]:
+    """The tables of a SQLite file. A failed read is tried again a second later: once, right after a
+    4-worker study ended, a DB that reads cleanly read as "malformed" (its last writers were closing it);
+    a DB that is really damaged fails every time."""
+    for attempt in range(attempts):
+        try:
+            with closing(sqlite3.connect(f"{path.as_uri()}?mode=ro", uri=True, timeout=SQLITE_TIMEOUT_S)) as connection:
+                return {row[0] for row in connection.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        except sqlite3.Error as error:
+            if attempt == attempts - 1:
+                raise ValueError(f"cannot read database {str(path)!r}: {error}") from None
+            time.sleep(1.0)
 
 
 def _check_connects(url: sqlalchemy.engine.URL) -> None:

@@ -63,6 +63,31 @@ def test_a_partly_written_schema_is_taken_for_a_new_storage(tmp_path):
     assert optuna.get_all_study_names(target.open()) == []
 
 
+def test_a_read_that_fails_once_is_tried_again_and_a_damaged_db_fails_with_one_line(tmp_path, monkeypatch):
+    db = tmp_path / "study.db"
+    engine = sqlalchemy.create_engine(sqlite_url(db))
+    OptunaTables.metadata.create_all(engine)
+    engine.dispose()
+    connect, calls = storage_module.sqlite3.connect, []
+
+    def fails_once(*args, **kwargs):
+        calls.append(args)
+        if len(calls) == 1:
+            raise storage_module.sqlite3.DatabaseError("database disk image is malformed")
+        return connect(*args, **kwargs)
+
+    monkeypatch.setattr(storage_module.sqlite3, "connect", fails_once)
+    monkeypatch.setattr(storage_module.time, "sleep", lambda s: None)
+    assert resolve(None, str(db), None, None, must_exist=True).sqlite_path == db and len(calls) == 2
+    monkeypatch.setattr(storage_module.sqlite3, "connect", connect)
+    data = bytearray(db.read_bytes())
+    data[100:4096] = b"\xff" * (4096 - 100)  # page 1 past the header: the schema table
+    db.write_bytes(bytes(data))
+    with pytest.raises(ValueError, match=r"^cannot read database '.*study.db': .*malformed"):
+        resolve(None, str(db), None, None, must_exist=True)
+    assert db.read_bytes() == bytes(data)  # read, never written
+
+
 # Python code run as a lone worker that SIGKILLs itself at one point of a trial.
 _DIES_AT = {
     "before its first heartbeat": "optuna.storages.RDBStorage.record_heartbeat",
