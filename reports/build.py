@@ -50,7 +50,8 @@ def _save(fig, out: Path, name: str) -> tuple[str, ...]:
     for fmt in FORMATS:
         path = Path("figures") / f"{name}.{fmt}"
         # A PDF without its creation date: an unchanged figure is then an unchanged file.
-        fig.savefig(out / path, dpi=130 if fmt == "png" else None, metadata={"CreationDate": None} if fmt == "pdf" else None)
+        fig.savefig(out / path, dpi=130 if fmt == "png" else None,
+                    metadata={"CreationDate": None} if fmt == "pdf" else None)
         files.append(path.as_posix())
     plt.close(fig)
     return tuple(files)

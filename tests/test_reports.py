@@ -387,7 +387,6 @@ def test_missing_data_leaves_notes(dbs, tmp_path):
     assert [p.name for p in (tmp_path / "figures").iterdir()] == ["mine.png"]
 
 
-
 def test_a_rebuild_writes_the_same_figure_files(dbs, tmp_path):
     # Committed figures change only when their data does (a PDF's creation date would change every one).
     build([str(dbs["e1"])], PROFILE, tmp_path)
@@ -395,6 +394,7 @@ def test_a_rebuild_writes_the_same_figure_files(dbs, tmp_path):
     build([str(dbs["e1"])], PROFILE, tmp_path)
     assert any(name.endswith(".pdf") for name in first)
     assert {p.name: p.read_bytes() for p in (tmp_path / "figures").iterdir()} == first
+
 
 # --- E1 ------------------------------------------------------------------------------------------
 
