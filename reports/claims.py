@@ -13,8 +13,8 @@ import numpy as np
 
 from harness.definition import GIVEN, LIMITED_BASELINES, OPTUNA_BEST, count_scale
 from reports.gather import (PAPER_ENVS, ROBOT_PANELS, BandFigure, MissingData, Stat, TotalsRow, gather_curriculum,
-                            gather_elbo_classes, gather_elbo_robot, gather_totals, stage_ends)
-from reports.catalog import Catalog
+                            gather_elbo_classes, gather_elbo_robot, gather_totals, harness_studies, stage_ends)
+from reports.catalog import Catalog, complete_runs
 from rig.envs import CURRICULA
 
 REPRODUCED, PARTLY, NOT_REPRODUCED, NO_DATA = "reproduced", "partly", "not reproduced", "no data"
@@ -98,8 +98,19 @@ def _c2(catalog: Catalog, profile: str) -> Claim:
     return Claim("C2", paper, rule, tuple(evidence), _verdict(held), missing)
 
 
+def _unfinished(catalog: Catalog, profile: str, curricula: bool) -> list[str]:
+    """'<study>: k of n planned runs complete' for each confirmation study that has not run all of its plan."""
+    notes = []
+    for refs in harness_studies(catalog, profile, "confirm", curricula).values():
+        done, planned = len(complete_runs(refs[0])), refs[0].plan["budget"]
+        if done < planned:
+            notes.append(f"`{refs[0].name}`: {done} of {planned} planned runs complete")
+    return notes
+
+
 def _per_env(catalog: Catalog, profile: str) -> tuple[dict[str, dict[str, TotalsRow]], str]:
-    """The confirmation totals by env and method, and a note on the paper's envs that have none."""
+    """The confirmation totals by env and method, and a note on the paper's envs that have none and on the
+    confirmation studies not yet finished."""
     try:
         rows = gather_totals(catalog, profile).rows
     except MissingData:
@@ -108,8 +119,9 @@ def _per_env(catalog: Catalog, profile: str) -> tuple[dict[str, dict[str, Totals
     for row in rows:
         found.setdefault(row.env, {})[row.method] = row
     absent = [env for env in PAPER_ENVS if env not in found]
-    missing = (f"no confirmation runs of {', '.join(absent)}: `make reproduce PROFILE={profile}` (or per env "
-               f"`make study ENV=... PROFILE={profile}` then `make confirm ENV=... PROFILE={profile}`)") if absent else ""
+    notes = ([f"no confirmation runs of {', '.join(absent)}"] if absent else []) + _unfinished(catalog, profile, False)
+    missing = (f"{'; '.join(notes)}: `make reproduce PROFILE={profile}` (or per env `make study ENV=... "
+               f"PROFILE={profile}` then `make confirm ENV=... PROFILE={profile}`)") if notes else ""
     return found, missing
 
 
@@ -197,6 +209,9 @@ def _c6(catalog: Catalog, profile: str) -> Claim:
             evidence.append(f"{curriculum} → {name} (epoch {start}): {_mark(held[-2])} N_e {before:,.0f} → {after:,.0f}; "
                             f"{_mark(held[-1])} image distance over the stage {ours:.2f} (auto-tuning) vs {theirs:.2f} "
                             f"(fixed), standard error {error:.2f}, n={n_e[xi].runs}/{n_e[fixed].runs}")
+    unfinished = _unfinished(catalog, profile, True)
+    if unfinished:
+        missing.append(f"{'; '.join(unfinished)}: `make reproduce PROFILE={profile}` completes them")
     return Claim("C6", paper, rule, tuple(evidence), _verdict(held), "; ".join(missing))
 
 

@@ -262,7 +262,7 @@ def objectives(ref: StudyRef) -> tuple[str, ...]:
     return tuple(ref.plan.get("objectives", DISTANCE_ONLY))
 
 
-def _harness_studies(catalog: Catalog, profile: str, kind: str, curricula: bool,
+def harness_studies(catalog: Catalog, profile: str, kind: str, curricula: bool,
                      multi: bool = False) -> dict[str, list[StudyRef]]:
     """Harness studies of `kind` at `profile` by env: the static envs, or the curricula; single-objective
     ones, or with `multi` the multi-objective ones."""
@@ -281,12 +281,12 @@ def _confirm_runs(catalog: Catalog, profile: str,
                   quantities: tuple[str, ...]) -> tuple[dict[str, tuple[tuple[StudyRef, ...], tuple[Run, ...]]], list[str]]:
     """COMPLETE runs with `quantities` of every static env's confirm study, with the members of its PBT
     study where there is one (a third method), and notes on the empty ones."""
-    studies = _harness_studies(catalog, profile, "confirm", False)
+    studies = harness_studies(catalog, profile, "confirm", False)
     if not studies:
         raise MissingData(f"no confirmation study (`<env>-confirm-{profile}`) in the DBs; run "
                           f"`rig-autotune study --env ENV --profile {profile}`, then "
                           f"`rig-autotune confirm --env ENV --profile {profile}`")
-    pbt = _harness_studies(catalog, profile, "pbt", False)
+    pbt = harness_studies(catalog, profile, "pbt", False)
     found, notes = {}, []
     for env, refs in studies.items():
         env_refs = (refs[0], *pbt.get(env, ())[:1])
@@ -365,7 +365,7 @@ def gather_totals(catalog: Catalog, profile: str) -> TotalsTable:
 def gather_schedules(catalog: Catalog, profile: str) -> ScheduleFigure:
     """The counts PBT's members used over the epochs (exploit and explore change them) beside the ones
     auto-tuning's confirmation runs used (the rule changes them), one row of three panels per env."""
-    studies = _harness_studies(catalog, profile, "pbt", False)
+    studies = harness_studies(catalog, profile, "pbt", False)
     keys = tuple(k for k, _, _ in COUNT_SERIES)
     panels, refs, notes = [], [], []
     for env, pbt_refs in studies.items():
@@ -374,7 +374,7 @@ def gather_schedules(catalog: Catalog, profile: str) -> ScheduleFigure:
             notes.append(f"{env}: `{pbt_refs[0].name}` has no COMPLETE member yet")
             continue
         refs.append(pbt_refs[0])
-        confirm = _harness_studies(catalog, profile, "confirm", False).get(env, ())[:1]
+        confirm = harness_studies(catalog, profile, "confirm", False).get(env, ())[:1]
         refs += confirm
         autotune = [r for r in _with_series(complete_runs(confirm[0]), keys) if r.method in
                     (OPTUNA_BEST["autotune"], GIVEN["autotune"])] if confirm else []
@@ -401,7 +401,7 @@ def _paper(env: str) -> PaperResult | None:
 
 def gather_selected(catalog: Catalog, profile: str) -> SelectedTable:
     """The best trial of each env's two TPE studies, next to the paper's values."""
-    studies = _harness_studies(catalog, profile, "tpe", False)
+    studies = harness_studies(catalog, profile, "tpe", False)
     if not studies:
         raise MissingData(f"no TPE study (`<env>-fixed-{profile}`, `<env>-autotune-{profile}`) in the DBs; "
                           f"run `rig-autotune study --env ENV --profile {profile}`")
@@ -420,8 +420,8 @@ def gather_selected(catalog: Catalog, profile: str) -> SelectedTable:
 
 def gather_tpe_studies(catalog: Catalog, profile: str) -> tuple[StudyRef, ...]:
     """The TPE studies whose history and importances Optuna plots, each with a COMPLETE trial."""
-    refs = [ref for refs in _harness_studies(catalog, profile, "tpe", False).values() for ref in refs]
-    refs += [ref for refs in _harness_studies(catalog, profile, "tpe", True).values() for ref in refs]
+    refs = [ref for refs in harness_studies(catalog, profile, "tpe", False).values() for ref in refs]
+    refs += [ref for refs in harness_studies(catalog, profile, "tpe", True).values() for ref in refs]
     with_trials = tuple(ref for ref in refs if complete_runs(ref))
     if not with_trials:
         raise MissingData(f"no TPE study with a COMPLETE trial at profile {profile}; "
@@ -450,7 +450,7 @@ def cost_axis(objective: str, profile: str) -> str:
 def gather_pareto(catalog: Catalog, profile: str) -> ParetoFigure:
     """The Pareto fronts of each env's multi-objective studies (fixed counts and auto-tuning, one panel
     per env and cost objective), with the confirmation methods' mean distance and cost as points."""
-    studies = _harness_studies(catalog, profile, "tpe", False, multi=True)
+    studies = harness_studies(catalog, profile, "tpe", False, multi=True)
     if not studies:
         raise MissingData(f"no multi-objective study (`<env>-fixed-mo-cost-{profile}`) in the DBs; run "
                           f"`rig-autotune study --env ENV --profile {profile} --objectives distance,cost`")
@@ -499,7 +499,7 @@ def coverage_epochs(epochs: int) -> tuple[int, ...]:
 
 def gather_coverage(catalog: Catalog, profile: str, env: str) -> CoverageFigure:
     """Paper Fig. coverage: each method's eval trajectories at two epochs, from its lowest-seed run."""
-    studies = _harness_studies(catalog, profile, "confirm", env in CURRICULA).get(env)
+    studies = harness_studies(catalog, profile, "confirm", env in CURRICULA).get(env)
     if not studies:
         raise MissingData(f"no confirmation study `{env}-confirm-{profile}` in the DBs; "
                           f"run `rig-autotune confirm --env {env} --profile {profile}`")
@@ -524,7 +524,7 @@ def gather_coverage(catalog: Catalog, profile: str, env: str) -> CoverageFigure:
 
 def coverage_envs(catalog: Catalog, profile: str) -> tuple[str, ...]:
     """The static envs with a confirmation study at `profile`, push (the paper's) first."""
-    return tuple(_harness_studies(catalog, profile, "confirm", False))
+    return tuple(harness_studies(catalog, profile, "confirm", False))
 
 
 # --- E4: curricula ---------------------------------------------------------------------------------
@@ -533,7 +533,7 @@ def gather_curriculum(catalog: Catalog, profile: str, curriculum: str) -> BandFi
     """Paper Fig. curriculum: N_e (= N_theta under auto-tuning), N_b and the eval image distance over
     the epochs of a curriculum's confirmation runs, with its env switches marked."""
     quantities = ("env", "n_e", "n_b", "image_distance")
-    studies = _harness_studies(catalog, profile, "confirm", True).get(curriculum)
+    studies = harness_studies(catalog, profile, "confirm", True).get(curriculum)
     if not studies:
         raise MissingData(f"no confirmation study `{curriculum}-confirm-{profile}` in the DBs; run "
                           f"`rig-autotune confirm --env {curriculum} --profile {profile}` (its given values "

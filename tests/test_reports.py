@@ -22,7 +22,7 @@ from optuna.trial import TrialState
 from experiments import elbo_diversity as e1
 from harness import pbt
 from harness.definition import LIMITED_BASELINES, Counts, load, scaled_counts
-from harness.plan import StudyPlan
+from harness.plan import PLAN_ATTR, StudyPlan
 from harness.prepare import prepare_confirm, prepare_tpe
 from harness.storage import resolve
 from harness.worker import work
@@ -272,6 +272,19 @@ def test_claims_carry_the_stored_numbers_and_their_verdicts_follow_their_cases(c
     assert "nav-curriculum → multiwall (epoch 3)" in claims["C6"].evidence[0]
     assert "robot-curriculum-confirm-smoke" in claims["C6"].missing  # not in the fixture's DBs
     assert "push" in claims["C3"].missing and "nowall" not in claims["C3"].missing
+
+
+def test_a_confirmation_study_short_of_its_plan_is_named_and_its_claims_are_on_the_data_so_far(dbs, tmp_path):
+    db = tmp_path / "nav-curriculum.db"
+    with sqlite3.connect(dbs["nav-curriculum"]) as source, sqlite3.connect(db) as copy:
+        source.backup(copy)
+    study = optuna.load_study(study_name=f"nav-curriculum-confirm-{PROFILE}", storage=f"sqlite:///{db}")
+    done = len(study.get_trials(states=(TrialState.COMPLETE,)))
+    study.set_user_attr(PLAN_ATTR, {**study.user_attrs[PLAN_ATTR], "budget": done + 3})  # 3 planned runs not yet run
+    claims = {c.id: c for c in gather_claims(open_catalog([str(dbs["nowall"]), str(db)]), PROFILE).claims}
+    assert f"`nav-curriculum-confirm-{PROFILE}`: {done} of {done + 3} planned runs complete" in claims["C6"].missing
+    assert claims["C6"].evidence and "make reproduce" in claims["C6"].missing
+    assert "planned runs" not in claims["C3"].missing  # nowall's confirmation ran all of its plan
 
 
 def test_band_figures_have_their_panels_labels_and_legends(catalog):
