@@ -66,9 +66,11 @@ report: venv
 # `confirm` runs the confirmation study once both TPE studies are done; `dashboard` serves optuna-dashboard
 # on 127.0.0.1:PORT. OBJECTIVES=distance,cost (or distance,cpu) makes multi-objective TPE studies of their
 # own, <env>-<mode>-mo-cost-<profile>, minimising the image distance and the run's gradient updates + env
-# steps (or CPU seconds); `make report` draws their Pareto fronts.
+# steps (or CPU seconds); `make report` draws their Pareto fronts. BF16=1 creates studies whose trials run
+# in bfloat16 (refused on a machine that does not compute it natively).
 MODE    := both
 OBJECTIVES :=
+BF16    :=
 WORKERS := 4
 TRIALS  :=
 STORAGE :=
@@ -81,14 +83,14 @@ study worker confirm dashboard report: export RIG_AUTOTUNE_STORAGE = $(STORAGE)
 endif
 study: venv system-deps
 	$(VENV)/bin/rig-autotune study --env '$(ENV)' --mode '$(MODE)' --profile '$(PROFILE)' --workers '$(WORKERS)' \
-		$(if $(TRIALS),--trials '$(TRIALS)') $(if $(OBJECTIVES),--objectives '$(OBJECTIVES)') $(WHERE)
+		$(if $(TRIALS),--trials '$(TRIALS)') $(if $(OBJECTIVES),--objectives '$(OBJECTIVES)') $(if $(BF16),--bf16) $(WHERE)
 
 worker: venv system-deps
 	$(VENV)/bin/rig-autotune worker $(foreach s,$(STUDY),--study '$(s)') --workers '$(WORKERS)' $(WHERE)
 
 confirm: venv system-deps
 	$(VENV)/bin/rig-autotune confirm --env '$(ENV)' --profile '$(PROFILE)' --workers '$(WORKERS)' \
-		$(if $(OBJECTIVES),--objectives '$(OBJECTIVES)') $(WHERE)
+		$(if $(OBJECTIVES),--objectives '$(OBJECTIVES)') $(if $(BF16),--bf16) $(WHERE)
 
 dashboard: venv
 	$(VENV)/bin/rig-autotune dashboard --env '$(ENV)' --port '$(PORT)' $(WHERE)

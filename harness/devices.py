@@ -52,6 +52,17 @@ def assign(device: str, workers: int, gpus: list[str]) -> list[WorkerDevice]:
     return [WorkerDevice("cuda:0", gpus[i % len(gpus)]) for i in range(workers)]
 
 
+def require_bf16(devices: list[WorkerDevice]) -> None:
+    """ValueError (one line) unless every worker's device computes bfloat16 natively: a study runs one
+    precision in all of its trials, so a worker may not fall back to float32 as a single run does."""
+    from rig import precision
+
+    for d in devices:
+        if not precision.native(d.device):
+            raise ValueError(f"--bf16: the workers' {d.device} does not compute bfloat16 natively (on a CPU: no AMX or "
+                             f"AVX-512 BF16); run float32 studies here, or bf16 ones on a machine that has it")
+
+
 def describe(devices: list[WorkerDevice]) -> str:
     """For the workers' start line: which GPU each worker has, and whether they share."""
     if all(d.gpu is None for d in devices):

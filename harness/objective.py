@@ -67,7 +67,7 @@ def _configure(trial: optuna.Trial, plan: StudyPlan, threads: int, device: str) 
     else:
         overrides = {"xi": trial.suggest_float("xi", *plan.xi, log=True)}
     return make_config(plan.profile, env=plan.env, mode=mode, seed=seed, epochs=plan.epochs, threads=threads,
-                       device=device, **overrides)
+                       device=device, sac_bf16=plan.bf16, vae_bf16=plan.bf16, **overrides)
 
 
 def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifactStore, threads: int,

@@ -59,14 +59,17 @@ class StudyPlan:
     objectives: tuple[str, ...] = DISTANCE_ONLY
     """what the trials minimise (harness.objective.OBJECTIVES), the image distance first; more than one:
     a multi-objective study, whose best trials are a Pareto front"""
+    bf16: bool = False
+    """every trial runs the SAC's and the VAE's hidden layers in bfloat16 (rig.precision), so every worker's
+    device must compute it natively; False (float32) in every plan stored before the field existed"""
 
     @classmethod
     def create(cls, definition: StudyDefinition, kind: Kind, mode: Mode | None, profile: str, budget: int,
-               heartbeat_s: int, objectives: tuple[str, ...] = DISTANCE_ONLY) -> StudyPlan:
+               heartbeat_s: int, objectives: tuple[str, ...] = DISTANCE_ONLY, bf16: bool = False) -> StudyPlan:
         return cls(kind=kind, env=definition.env, profile=profile, mode=mode, budget=budget, seed=definition.seed,
                    epochs=scaled_epochs(definition, profile), objective_epochs=definition.objective_epochs,
                    n_e=definition.n_e, n_b=definition.n_b, n_theta=definition.n_theta, xi=definition.xi,
-                   heartbeat_s=heartbeat_s, objectives=objectives)
+                   heartbeat_s=heartbeat_s, objectives=objectives, bf16=bf16)
 
     @property
     def grace_period_s(self) -> int:
@@ -81,6 +84,7 @@ class StudyPlan:
             raise ValueError(f"study {study.study_name} was not created by rig-autotune (it has no plan)")
         values = dict(study.user_attrs[PLAN_ATTR])
         values.setdefault("objectives", DISTANCE_ONLY)
+        values.setdefault("bf16", False)
         for name in ("n_e", "n_b", "n_theta", "xi", "objectives"):  # the storage gives JSON lists back
             values[name] = tuple(values[name])
         return cls(**values)

@@ -24,10 +24,12 @@ from harness.storage import StorageTarget, load_study
 
 
 def prepare_tpe(target: StorageTarget, definition: StudyDefinition, modes: list[Mode], profile: str,
-                budget: int, heartbeat_s: int, objectives: tuple[str, ...] = DISTANCE_ONLY) -> list[str]:
+                budget: int, heartbeat_s: int, objectives: tuple[str, ...] = DISTANCE_ONLY,
+                bf16: bool = False) -> list[str]:
     """The TPE studies' names; each is created once, with its plan. A rerun may change only the budget."""
     plans = {study_name(definition.env, mode, profile, objectives):
-             StudyPlan.create(definition, "tpe", mode, profile, budget, heartbeat_s, objectives) for mode in modes}
+             StudyPlan.create(definition, "tpe", mode, profile, budget, heartbeat_s, objectives, bf16=bf16)
+             for mode in modes}
     storage = target.open()
     with target.lock().held():
         stored = {name: _stored_plan(storage, name, plan) for name, plan in plans.items()}
@@ -44,7 +46,7 @@ def prepare_tpe(target: StorageTarget, definition: StudyDefinition, modes: list[
 
 
 def prepare_confirm(target: StorageTarget, definition: StudyDefinition, profile: str, seeds: int,
-                    heartbeat_s: int) -> str:
+                    heartbeat_s: int, bf16: bool = False) -> str:
     """The confirmation study's name, with every planned run enqueued: for each seed, the best values of
     both TPE studies (which must have reached their budgets) or the definition's given values, and each
     limited baseline."""
@@ -61,7 +63,7 @@ def prepare_confirm(target: StorageTarget, definition: StudyDefinition, profile:
     runs = [{"method": method, "mode": mode, "seed": seed, "params": params}
             for seed in definition.confirm_seeds[:seeds] for method, mode, params in methods]
     name = study_name(definition.env, "confirm", profile)
-    plan = StudyPlan.create(definition, "confirm", None, profile, len(runs), heartbeat_s)
+    plan = StudyPlan.create(definition, "confirm", None, profile, len(runs), heartbeat_s, bf16=bf16)
     with target.lock().held():
         stored = _stored_plan(storage, name, plan)
         if stored is None:

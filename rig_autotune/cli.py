@@ -149,6 +149,13 @@ def _add_worker_args(p) -> None:
     _add_device_arg(p)
 
 
+def _add_bf16_arg(p) -> None:
+    p.add_argument("--bf16", action="store_true",
+                   help="for new studies: every trial runs SAC's and the VAE's matrix products and convolutions in "
+                        "bfloat16 (AMX or AVX-512 BF16 CPUs, GPUs; refused where a worker's device lacks it). A study "
+                        "keeps the precision it was created with; a rerun names it again")
+
+
 def _add_study(subparsers) -> None:
     p = subparsers.add_parser(
         "study", help="Optuna TPE over the fixed counts and/or xi (experiment E2)",
@@ -160,6 +167,7 @@ def _add_study(subparsers) -> None:
     p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
     p.add_argument("--trials", type=positive, help="COMPLETE trials per study (default: the definition's, 40)")
     _add_objectives_arg(p)
+    _add_bf16_arg(p)
     p.add_argument("--heartbeat", type=positive, default=30,
                    help="seconds between a running trial's heartbeats, for new studies; a trial silent for 3x "
                         "as long is failed and retried (default 30)")
@@ -197,6 +205,7 @@ def _add_confirm(subparsers) -> None:
     p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
     p.add_argument("--seeds", type=positive, help="runs per method (default: the definition's, 10)")
     _add_objectives_arg(p)
+    _add_bf16_arg(p)
     p.add_argument("--heartbeat", type=positive, default=30, help="as for study (default 30)")
     _add_worker_args(p)
     _add_storage_args(p, "studies/ENV.db")
@@ -259,7 +268,7 @@ def _add_dashboard(subparsers) -> None:
 
 def _study(args) -> None:
     from harness.definition import load
-    from harness.devices import for_workers
+    from harness.devices import for_workers, require_bf16
     from harness.objective import parse_objectives
     from harness.prepare import prepare_tpe
     from harness.storage import resolve
@@ -271,17 +280,19 @@ def _study(args) -> None:
         env_schedule(args.env)
         definition = load(args.env)
         devices = for_workers(args.device, args.workers)
+        if args.bf16:
+            require_bf16(devices)
         target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=False)
         target.check_artifacts()
         names = prepare_tpe(target, definition, modes, args.profile, args.trials or definition.trials, args.heartbeat,
-                            objectives)
+                            objectives, args.bf16)
     except ValueError as error:
         fail(str(error))
     _run_workers(target, names, args, devices)
 
 
 def _worker(args) -> None:
-    from harness.devices import for_workers
+    from harness.devices import for_workers, require_bf16
     from harness.plan import StudyPlan
     from harness.storage import load_study, resolve
 
@@ -290,8 +301,9 @@ def _worker(args) -> None:
         target = resolve(None, args.db, args.storage, args.artifacts, must_exist=True)
         target.check_artifacts()
         storage = target.open()
-        for name in args.study:
-            StudyPlan.from_study(load_study(storage, name))
+        plans = [StudyPlan.from_study(load_study(storage, name)) for name in args.study]
+        if any(plan.bf16 for plan in plans):
+            require_bf16(devices)
     except ValueError as error:
         fail(str(error))
     _run_workers(target, args.study, args, devices)
@@ -299,7 +311,7 @@ def _worker(args) -> None:
 
 def _confirm(args) -> None:
     from harness.definition import load
-    from harness.devices import for_workers
+    from harness.devices import for_workers, require_bf16
     from harness.objective import parse_objectives
     from harness.prepare import prepare_confirm
     from harness.storage import resolve
@@ -313,6 +325,8 @@ def _confirm(args) -> None:
                              "train a point of it with `rig-autotune train`")
         env_schedule(args.env)
         devices = for_workers(args.device, args.workers)
+        if args.bf16:
+            require_bf16(devices)
         definition = load(args.env)
         seeds = args.seeds or len(definition.confirm_seeds)
         if seeds > len(definition.confirm_seeds):
@@ -320,7 +334,7 @@ def _confirm(args) -> None:
         # With given values (the curricula) nothing needs to exist before; otherwise the TPE studies do.
         target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=definition.given is None)
         target.check_artifacts()
-        name = prepare_confirm(target, definition, args.profile, seeds, args.heartbeat)
+        name = prepare_confirm(target, definition, args.profile, seeds, args.heartbeat, args.bf16)
     except ValueError as error:
         fail(str(error))
     _run_workers(target, [name], args, devices)

@@ -69,3 +69,9 @@ def test_make_hands_objectives_to_study_and_confirm():
     for target in ("study", "confirm"):
         assert "--objectives 'distance,cost'" in make_dry_run(target, "OBJECTIVES=distance,cost")
         assert "--objectives" not in make_dry_run(target)  # the default: the single-objective studies
+
+
+def test_make_hands_bf16_to_study_and_confirm():
+    for target in ("study", "confirm"):
+        assert "--bf16" in make_dry_run(target, "BF16=1")
+        assert "--bf16" not in make_dry_run(target)  # the default: float32 studies

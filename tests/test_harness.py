@@ -22,10 +22,12 @@ from harness import objective as objective_module
 from harness import worker
 from harness.definition import load
 from harness.objective import run_trial
-from harness.plan import StudyPlan
+from harness.plan import PLAN_ATTR, StudyPlan
 from harness.prepare import prepare_tpe
 from harness.storage import resolve
+from rig import precision
 from rig.config import TrainConfig, make_config
+from rig_autotune.cli import main as cli_main
 from reports.catalog import load_trajectories, open_catalog
 from rig.trainer import NonFiniteLossError
 from studyrun import (COMMAND, ROOT, alive, children, cli, harness_files, running_trials, snapshot, sqlite_url, start,
@@ -390,6 +392,33 @@ def test_bad_input_on_an_existing_storage_changes_nothing(smoke):
         assert len(result.stderr.strip().splitlines()) == 1, result.stderr
     assert [snapshot(study_of(smoke["url"], name)) for name in NAMES] == before
     assert optuna.get_all_study_names(smoke["url"]).count("nowall-confirm-quick") == 0
+
+
+def test_a_bf16_study_runs_every_trial_in_bf16_and_is_refused_where_a_device_lacks_it(tmp_path, monkeypatch, capsys):
+    target = resolve("nowall", str(tmp_path / "bf16.db"), None, None, must_exist=False)
+    [name] = prepare_tpe(target, load("nowall"), ["autotune"], "smoke", budget=1, heartbeat_s=30, bf16=True)
+    study = study_of(target.url, name)
+    plan = StudyPlan.from_study(study)
+    assert plan.bf16
+    study.optimize(lambda trial: run_trial(trial, plan, FileSystemArtifactStore(str(tmp_path)), threads=1), n_trials=1)
+    config = study.trials[0].user_attrs["config"]
+    assert study.trials[0].state == TrialState.COMPLETE and config["sac_bf16"] and config["vae_bf16"]
+    with pytest.raises(ValueError, match="bf16: stored True, now False"):  # a study keeps its precision
+        prepare_tpe(target, load("nowall"), ["autotune"], "smoke", budget=1, heartbeat_s=30)
+    old = {k: v for k, v in study.user_attrs[PLAN_ATTR].items() if k != "bf16"}  # a plan stored before the field
+    study.set_user_attr(PLAN_ATTR, old)
+    assert not StudyPlan.from_study(study).bf16
+    study.set_user_attr(PLAN_ATTR, plan.to_attr())
+
+    monkeypatch.setattr(precision, "native", lambda device: False)
+    before = snapshot(study)
+    for args in (["study", "--bf16", "--env", "nowall", "--profile", "smoke", "--db", str(tmp_path / "new.db")],
+                 ["worker", "--study", name, "--db", str(tmp_path / "bf16.db")]):
+        with pytest.raises(SystemExit) as stopped:
+            cli_main(args)
+        assert stopped.value.code == 2
+        assert "does not compute bfloat16 natively" in capsys.readouterr().err
+    assert snapshot(study_of(target.url, name)) == before and not (tmp_path / "new.db").exists()
 
 
 def test_the_trial_callback_honours_a_pruner(tmp_path):
