@@ -12,9 +12,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from harness.definition import GIVEN, LIMITED_BASELINES, OPTUNA_BEST, count_scale
+from harness.plan import Tally
 from reports.gather import (PAPER_ENVS, ROBOT_PANELS, BandFigure, MissingData, Stat, TotalsRow, gather_curriculum,
                             gather_elbo_classes, gather_elbo_robot, gather_totals, harness_studies, stage_ends)
-from reports.catalog import Catalog, complete_runs
+from reports.catalog import Catalog
 from rig.envs import CURRICULA
 
 REPRODUCED, PARTLY, NOT_REPRODUCED, NO_DATA = "reproduced", "partly", "not reproduced", "no data"
@@ -99,12 +100,14 @@ def _c2(catalog: Catalog, profile: str) -> Claim:
 
 
 def _unfinished(catalog: Catalog, profile: str, curricula: bool) -> list[str]:
-    """'<study>: k of n planned runs complete' for each confirmation study that has not run all of its plan."""
+    """'<study>: k of n planned runs complete' for each confirmation study with runs still to run (a run that
+    failed with an error is not run again, so it is not waited for)."""
     notes = []
     for refs in harness_studies(catalog, profile, "confirm", curricula).values():
-        done, planned = len(complete_runs(refs[0])), refs[0].plan["budget"]
-        if done < planned:
-            notes.append(f"`{refs[0].name}`: {done} of {planned} planned runs complete")
+        ref = refs[0]
+        tally = Tally.of(ref.storage.get_all_trials(ref.storage.get_study_id_from_name(ref.name), deepcopy=False))
+        if tally.complete + tally.errors < ref.plan["budget"]:
+            notes.append(f"`{ref.name}`: {tally.complete} of {ref.plan['budget']} planned runs complete")
     return notes
 
 
