@@ -173,8 +173,8 @@ def claims_markdown(table: ClaimsTable) -> str:
              "| claim | the paper | our numbers | verdict |", "| --- | --- | --- | --- |"]
     for c in table.claims:
         numbers = "<br>".join(c.evidence) or "–"
-        verdict = f"**{c.verdict}**" + (" on the data so far" if c.missing and c.evidence else "") + \
-            f". Rule: {c.rule}." + (f" Missing: {c.missing}" if c.missing else "")
+        verdict = f"**{c.verdict}**" + (" on the data so far" if c.missing and c.evidence else "") + "." + \
+            (f" Why: {c.reason}." if c.reason else "") + f" Rule: {c.rule}." + (f" Missing: {c.missing}" if c.missing else "")
         lines.append(f"| {c.id} | {c.paper} | {numbers} | {verdict} |")
     return "\n".join(lines)
 

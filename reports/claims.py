@@ -35,6 +35,8 @@ class Claim:
     """reproduced, partly, not reproduced, or no data"""
     missing: str = ""
     """what data is missing and the command that makes it ('' when all is there)"""
+    reason: str = ""
+    """where the verdict is not 'reproduced': the cases that fail and by how much, in words"""
 
 
 @dataclass(frozen=True)
@@ -43,15 +45,27 @@ class ClaimsTable:
     claims: tuple[Claim, ...]
 
 
-def _verdict(held: list[bool]) -> str:
-    """Every case holds: reproduced; some: partly; none: not reproduced."""
-    if not held:
-        return NO_DATA
-    return REPRODUCED if all(held) else PARTLY if any(held) else NOT_REPRODUCED
+class _Cases:
+    """A claim's cases as its rule judges them: whether each holds and, for one that fails, why."""
 
+    def __init__(self):
+        self.held: list[bool] = []
+        self.failures: list[str] = []
 
-def _mark(held: bool) -> str:
-    return "✓" if held else "✗"
+    def check(self, held: bool, failure: str) -> str:
+        """Records a case; its mark, ✓ (holds) or ✗, for the evidence line."""
+        self.held.append(bool(held))
+        if not held:
+            self.failures.append(failure)
+        return "✓" if held else "✗"
+
+    def claim(self, id_: str, paper: str, rule: str, evidence: list[str], missing: str = "") -> Claim:
+        """Every case holds: reproduced; some: partly; none: not reproduced."""
+        verdict = (NO_DATA if not self.held else REPRODUCED if all(self.held) else
+                   PARTLY if any(self.held) else NOT_REPRODUCED)
+        fail = "case fails" if len(self.failures) == 1 else "cases fail"
+        reason = f"{len(self.failures)} of {len(self.held)} {fail}: {'; '.join(self.failures)}" if self.failures else ""
+        return Claim(id_, paper, rule, tuple(evidence), verdict, missing, reason)
 
 
 def _s(stat: Stat, n: int, digits: int = 0) -> str:
@@ -65,15 +79,16 @@ def _c1(catalog: Catalog, profile: str) -> Claim:
         figures = gather_elbo_classes(catalog, profile)
     except MissingData as error:
         return Claim("C1", paper, rule, (), NO_DATA, str(error))
-    evidence, held = [], []
+    evidence, cases = [], _Cases()
     for data in figures:
         first, peak, last = stage_ends(data.panels[0].bands[0].mean)
         for band in data.panels[1].bands:
             start, top, end = (band.mean[i] for i in (first, peak, last))
-            held.append(top > start and top > end)
-            evidence.append(f"{_mark(held[-1])} {data.source.studies[0][1]}, {band.key}: {start:,.0f} → {top:,.0f} → "
+            mark = cases.check(top > start and top > end, f"{band.key}: L with all ten classes ({top:,.0f}) is not above "
+                                                          f"both ends ({start:,.0f}, {end:,.0f})")
+            evidence.append(f"{mark} {data.source.studies[0][1]}, {band.key}: {start:,.0f} → {top:,.0f} → "
                             f"{end:,.0f} (std {band.std[peak]:,.0f} at the peak, n={band.runs})")
-    return Claim("C1", paper, rule, tuple(evidence), _verdict(held))
+    return cases.claim("C1", paper, rule, evidence)
 
 
 ROBOT_ORDER = {ROBOT_PANELS["camera_elevation"]: (-1, "elevation towards top-down (−90°)"),
@@ -88,15 +103,14 @@ def _c2(catalog: Catalog, profile: str) -> Claim:
         data = gather_elbo_robot(catalog, profile)
     except MissingData as error:
         return Claim("C2", paper, rule, (), NO_DATA, str(error))
-    evidence, held = [], []
+    evidence, cases = [], _Cases()
     for panel in data.panels:
         sign, name = ROBOT_ORDER[panel.title]
         finals = [b.mean[-1] for b in panel.bands]
-        held.append(bool(np.all(sign * np.diff(finals) > 0)))
-        evidence.append(f"{_mark(held[-1])} {name}: " + ", ".join(f"{b.key} {b.mean[-1]:,.0f} ± {b.std[-1]:,.0f} (n={b.runs})"
+        mark = cases.check(np.all(sign * np.diff(finals) > 0), f"{name}: the final L is not monotone over the conditions")
+        evidence.append(f"{mark} {name}: " + ", ".join(f"{b.key} {b.mean[-1]:,.0f} ± {b.std[-1]:,.0f} (n={b.runs})"
                                                 for b in panel.bands))
-    missing = "; ".join(data.source.notes)
-    return Claim("C2", paper, rule, tuple(evidence), _verdict(held), missing)
+    return cases.claim("C2", paper, rule, evidence, "; ".join(data.source.notes))
 
 
 def _unfinished(catalog: Catalog, profile: str, curricula: bool) -> list[str]:
@@ -134,15 +148,16 @@ BEST_XI, BEST_FIXED = OPTUNA_BEST["autotune"], OPTUNA_BEST["fixed"]
 def _c3(found: dict, missing: str) -> Claim:
     paper = "Optuna's best ξ performs as well as Optuna's best fixed counts (Fig. 4, Sec. V-B)."
     rule = "per env: the two methods' mean final image distances differ by at most their pooled std over the seeds"
-    evidence, held = [], []
+    evidence, cases = [], _Cases()
     for env, methods in found.items():
         xi, fixed = methods.get(BEST_XI), methods.get(BEST_FIXED)
         if xi and fixed:
             gap, pooled = xi.objective.mean - fixed.objective.mean, np.sqrt((xi.objective.std ** 2 + fixed.objective.std ** 2) / 2)
-            held.append(abs(gap) <= pooled)
-            evidence.append(f"{_mark(held[-1])} {env}: best ξ {_s(xi.objective, xi.runs, 2)}, best fixed {_s(fixed.objective, fixed.runs, 2)}; "
+            mark = cases.check(abs(gap) <= pooled, f"{env}: best ξ is {'worse' if gap > 0 else 'better'} by {abs(gap):.2f}, "
+                                                   f"more than the pooled std {pooled:.2f}")
+            evidence.append(f"{mark} {env}: best ξ {_s(xi.objective, xi.runs, 2)}, best fixed {_s(fixed.objective, fixed.runs, 2)}; "
                             f"difference {gap:+.2f}, pooled std {pooled:.2f}")
-    return Claim("C3", paper, rule, tuple(evidence), _verdict(held), missing)
+    return cases.claim("C3", paper, rule, evidence, missing)
 
 
 TOTALS = (("env_steps", "env steps"), ("grad_updates", "gradient updates"), ("mean_buffer", "stored transitions (mean over epochs)"))
@@ -151,24 +166,24 @@ TOTALS = (("env_steps", "env steps"), ("grad_updates", "gradient updates"), ("me
 def _c4(found: dict, missing: str, scale: float) -> Claim:
     paper = "Auto-tuning always uses fewer gradient updates, exploration steps and stored transitions than fixed counts (Sec. V-B)."
     rule = "per env and quantity: the best-ξ runs' mean total < the best-fixed runs' (ratio < 1)"
-    evidence, held = [], []
+    evidence, cases = [], _Cases()
     for env, methods in found.items():
         xi, fixed = methods.get(BEST_XI), methods.get(BEST_FIXED)
         if xi and fixed:
             parts = []
             for key, name in TOTALS:
                 ratio = getattr(xi, key).mean / getattr(fixed, key).mean
-                held.append(ratio < 1)
-                parts.append(f"{_mark(held[-1])} {name} {getattr(xi, key).mean / scale:,.0f} vs {getattr(fixed, key).mean / scale:,.0f} "
+                mark = cases.check(ratio < 1, f"{env}: auto-tuning used {ratio:.2f}× the {name.split(' (')[0]}")
+                parts.append(f"{mark} {name} {getattr(xi, key).mean / scale:,.0f} vs {getattr(fixed, key).mean / scale:,.0f} "
                              f"({ratio:.2f}×)")
             evidence.append(f"{env} (paper units, n={xi.runs}/{fixed.runs}): " + "; ".join(parts))
-    return Claim("C4", paper, rule, tuple(evidence), _verdict(held), missing)
+    return cases.claim("C4", paper, rule, evidence, missing)
 
 
 def _c5(found: dict, missing: str) -> Claim:
     paper = "The limited baselines (too little exploration, buffer or updates) do worse (Fig. 4)."
     rule = "per env and baseline: its mean final image distance > both best methods' means"
-    evidence, held = [], []
+    evidence, cases = [], _Cases()
     for env, methods in found.items():
         best = [methods[m].objective.mean for m in (BEST_XI, BEST_FIXED) if m in methods]
         if not best:
@@ -176,10 +191,11 @@ def _c5(found: dict, missing: str) -> Claim:
         for baseline in LIMITED_BASELINES:
             row = methods.get(baseline.name)
             if row:
-                held.append(row.objective.mean > max(best))
-                evidence.append(f"{_mark(held[-1])} {env}, {baseline.name}: {_s(row.objective, row.runs, 2)} against the best methods' "
+                mark = cases.check(row.objective.mean > max(best), f"{env}: {baseline.name} scores {row.objective.mean:.2f}, "
+                                                                   f"not worse than both best methods")
+                evidence.append(f"{mark} {env}, {baseline.name}: {_s(row.objective, row.runs, 2)} against the best methods' "
                                 f"{', '.join(f'{b:.2f}' for b in best)}")
-    return Claim("C5", paper, rule, tuple(evidence), _verdict(held), missing)
+    return cases.claim("C5", paper, rule, evidence, missing)
 
 
 def _c6(catalog: Catalog, profile: str) -> Claim:
@@ -188,7 +204,7 @@ def _c6(catalog: Catalog, profile: str) -> Claim:
     rule = ("per switch at epoch e: auto-tuning's mean N_e at e + 1 (the first count set from the new env's L) > at e; "
             "and its mean image distance over the new stage is below the fixed counts' by more than the difference's "
             "standard error (each method's std over its runs, averaged over the stage's epochs, / sqrt(runs))")
-    evidence, held, missing = [], [], []
+    evidence, cases, missing = [], _Cases(), []
     for curriculum in CURRICULA:
         try:
             data: BandFigure = gather_curriculum(catalog, profile, curriculum)
@@ -208,14 +224,19 @@ def _c6(catalog: Catalog, profile: str) -> Claim:
             ours, theirs = (float(np.mean(distance[m].mean[start:end])) for m in (xi, fixed))
             # A gap within the seeds' noise is no evidence of faster learning.
             error = float(np.sqrt(sum(np.mean(distance[m].std[start:end]) ** 2 / distance[m].runs for m in (xi, fixed))))
-            held += [after > before, theirs - ours > error]
-            evidence.append(f"{curriculum} → {name} (epoch {start}): {_mark(held[-2])} N_e {before:,.0f} → {after:,.0f}; "
-                            f"{_mark(held[-1])} image distance over the stage {ours:.2f} (auto-tuning) vs {theirs:.2f} "
+            rose = cases.check(after > before, f"{curriculum} → {name}: N_e did not rise ({before:,.0f} → {after:,.0f})")
+            gap = theirs - ours
+            slower = (f"{curriculum} → {name}: auto-tuning's distance over the stage is lower by only {gap:.2f}, within "
+                      f"the standard error {error:.2f}" if gap > 0 else
+                      f"{curriculum} → {name}: auto-tuning's distance over the stage is higher by {-gap:.2f}")
+            faster = cases.check(gap > error, slower)
+            evidence.append(f"{curriculum} → {name} (epoch {start}): {rose} N_e {before:,.0f} → {after:,.0f}; "
+                            f"{faster} image distance over the stage {ours:.2f} (auto-tuning) vs {theirs:.2f} "
                             f"(fixed), standard error {error:.2f}, n={n_e[xi].runs}/{n_e[fixed].runs}")
     unfinished = _unfinished(catalog, profile, True)
     if unfinished:
         missing.append(f"{'; '.join(unfinished)}: `make reproduce PROFILE={profile}` completes them")
-    return Claim("C6", paper, rule, tuple(evidence), _verdict(held), "; ".join(missing))
+    return cases.claim("C6", paper, rule, evidence, "; ".join(missing))
 
 
 def gather_claims(catalog: Catalog, profile: str) -> ClaimsTable:

@@ -264,6 +264,9 @@ def test_claims_carry_the_stored_numbers_and_their_verdicts_follow_their_cases(c
         assert claim.verdict == (NO_DATA if not marks else REPRODUCED if "✗" not in marks
                                  else NOT_REPRODUCED if "✓" not in marks else PARTLY), claim
         assert claim.evidence, claim  # the fixture's DBs hold data for every claim
+        fails = marks.count("✗")  # the reason names each failing case, and only a verdict short of reproduced has one
+        assert claim.reason.startswith(f"{fails} of {len(marks)} case") if fails else claim.reason == "", claim
+        assert claim.reason.count("; ") == max(0, fails - 1), claim
     totals = {(r.env, r.method): r for r in gather.gather_totals(catalog, PROFILE).rows}
     xi, fixed = totals["nowall", "optuna-best-xi"], totals["nowall", "optuna-best-fixed"]
     assert f"best ξ {xi.objective.mean:.2f} ± {xi.objective.std:.2f} (n={SEEDS})" in claims["C3"].evidence[0]
