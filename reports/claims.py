@@ -63,8 +63,8 @@ class _Cases:
         """Every case holds: reproduced; some: partly; none: not reproduced."""
         verdict = (NO_DATA if not self.held else REPRODUCED if all(self.held) else
                    PARTLY if any(self.held) else NOT_REPRODUCED)
-        fail = "case fails" if len(self.failures) == 1 else "cases fail"
-        reason = f"{len(self.failures)} of {len(self.held)} {fail}: {'; '.join(self.failures)}" if self.failures else ""
+        fail = "fails" if len(self.failures) == 1 else "fail"
+        reason = f"{len(self.failures)} of {len(self.held)} cases {fail}: {'; '.join(self.failures)}" if self.failures else ""
         return Claim(id_, paper, rule, tuple(evidence), verdict, missing, reason)
 
 
