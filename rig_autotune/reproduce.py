@@ -78,7 +78,8 @@ def plan(profile: str, out: Path, workers: int, envs: tuple[str, ...] = E2_ENVS,
         runs = (seeds or len(definition.confirm_seeds)) * (2 + len(definition.baselines))
         steps.append(_confirm(f"E4 {curriculum}: the paper's xi against fixed counts", curriculum, db, run_args,
                               seeds, runs, profile))
-    dbs = sorted({str(step.db) for step in steps})
+    # Every DB in `out` too: a plan run in parts (--envs push) reports on what the earlier parts stored.
+    dbs = sorted({str(step.db) for step in steps} | {str(db) for db in out.glob("*.db")})
     steps.append(Step("the report", ("reports", "--profile", profile, "--out", str(out), "--db", *dbs),
                       out / "REPORT.md", (), 0))
     return tuple(steps)

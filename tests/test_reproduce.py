@@ -13,7 +13,13 @@ def test_the_quick_plan_covers_every_experiment_in_order():
     # 40 TPE trials per mode; 10 seeds x (best fixed, best xi, 3 limited baselines); 10 x 2 per curriculum
     assert [s.trials for s in steps[1:]] == [80, 50] * 4 + [20, 20, 0]
     assert all(s.db.parent == Path("results/quick") for s in steps)
-    assert set(steps[-1].command[steps[-1].command.index("--db") + 1:]) == {str(s.db) for s in steps[:-1]}
+    assert set(steps[-1].command[steps[-1].command.index("--db") + 1:]) >= {str(s.db) for s in steps[:-1]}
+
+
+def test_the_report_of_a_part_of_the_plan_reads_every_db_already_in_the_folder(tmp_path):
+    (tmp_path / "earlier.db").touch()  # stored by an earlier part, e.g. `--envs nowall`
+    report = plan("quick", tmp_path, 4, ("push",), (), False)[-1]
+    assert report.command[report.command.index("--db") + 1:] == (str(tmp_path / "earlier.db"), str(tmp_path / "push.db"))
 
 
 def test_a_small_plan_runs_every_step_and_a_rerun_runs_none(tmp_path):
