@@ -114,13 +114,14 @@ def _c2(catalog: Catalog, profile: str) -> Claim:
 
 
 def _unfinished(catalog: Catalog, profile: str, curricula: bool) -> list[str]:
-    """'<study>: k of n planned runs complete' for each confirmation study with runs still to run (a run that
-    failed with an error is not run again, so it is not waited for)."""
+    """'<study>: k of n planned runs complete' for each confirmation study with some runs complete and some
+    still to run (one with none is named where its data is missing; a run that failed with an error is not
+    run again, so it is not waited for)."""
     notes = []
     for refs in harness_studies(catalog, profile, "confirm", curricula).values():
         ref = refs[0]
         tally = Tally.of(ref.storage.get_all_trials(ref.storage.get_study_id_from_name(ref.name), deepcopy=False))
-        if tally.complete + tally.errors < ref.plan["budget"]:
+        if 0 < tally.complete and tally.complete + tally.errors < ref.plan["budget"]:
             notes.append(f"`{ref.name}`: {tally.complete} of {ref.plan['budget']} planned runs complete")
     return notes
 
