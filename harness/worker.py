@@ -7,7 +7,9 @@ torch loads; the URL may hold a password, which a command line would show to eve
 Budget: a worker starts a trial only under the storage's claim lock, and only while COMPLETE + RUNNING
 < budget (TPE) or while a planned run is WAITING (confirm). A worker that dies (kill -9) leaves a RUNNING
 trial whose heartbeat stops; after the grace period any worker fails it and Optuna's retry callback
-requeues it (same parameters and seed) as WAITING, which the next claim takes first. A worker that died
+requeues it (same parameters and seed) as WAITING. Optuna takes WAITING trials by number, so in a TPE
+study the next claim takes it, in a confirmation study the claim after the planned runs that were already
+waiting (it resumes from its checkpoint whenever it comes, so no epoch is lost by the wait). A worker that died
 before the first heartbeat leaves a trial Optuna never marks stale; it is failed the same way once
 older than the grace. So the study ends with exactly its budget of COMPLETE trials, and rerunning the
 same command adds none. A worker whose parent dies (kill -9 included) stops as on Ctrl-C.
