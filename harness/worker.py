@@ -12,7 +12,8 @@ study the next claim takes it, in a confirmation study the claim after the plann
 waiting (it resumes from its checkpoint whenever it comes, so no epoch is lost by the wait). A worker that died
 before the first heartbeat leaves a trial Optuna never marks stale; it is failed the same way once
 older than the grace. So the study ends with exactly its budget of COMPLETE trials, and rerunning the
-same command adds none. A worker whose parent dies (kill -9 included) stops as on Ctrl-C.
+same command adds none. A worker whose parent dies (kill -9 included) stops as on Ctrl-C: its trial is
+requeued at once, and not counted among the trial's MAX_RETRIES retries, which are for dead workers.
 
 Checkpoints: a running trial saves its whole state after every epoch to
 `<artifacts>/checkpoints/<study>/trial-<n>.pt` (n: the number of the trial first tried), so its retry
@@ -198,7 +199,7 @@ def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int, d
             if j.study.tell(trial, values, state=state, skip_if_finished=True).state != state:
                 line = _MEANWHILE
             elif interrupted:
-                _retry(j, trial_id)
+                _requeue(j, trial_id)
     except UpdateFinishedTrialError:  # failed by another worker between our read and our write
         line = _MEANWHILE
     if line != _MEANWHILE and not interrupted and not keep_checkpoints:  # no attempt of this trial will follow
@@ -229,7 +230,18 @@ def _resume_state(j: _Joined, trial: optuna.Trial, checkpoint: Path) -> TrainerS
 
 
 def _retry(j: _Joined, trial_id: int) -> None:
+    """A dead worker's trial, WAITING again; counted among its retries (storage.MAX_RETRIES)."""
     j.storage.get_heartbeat_stale_trial_callback()(j.study, j.storage.get_trial(trial_id))
+
+
+def _requeue(j: _Joined, trial_id: int) -> None:
+    """An interrupted trial, WAITING again as _retry makes it, but not counted among its retries: a stop
+    is not the trial's fault, and a long trial stopped and resumed more than MAX_RETRIES times (a study
+    run in parts, over sessions) must not be given up."""
+    frozen = j.storage.get_trial(trial_id)
+    j.study.add_trial(optuna.create_trial(state=TrialState.WAITING, params=frozen.params,
+                                          distributions=frozen.distributions, user_attrs=frozen.user_attrs,
+                                          system_attrs={"failed_trial": frozen.number, **frozen.system_attrs}))
 
 
 def work(target: StorageTarget, names: list[str], threads: int, device: str = "cpu",
@@ -242,7 +254,8 @@ def work(target: StorageTarget, names: list[str], threads: int, device: str = "c
         # that is RUNNING for ever; it arrives once unblocked, inside _run's handler.
         signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
         with lock.held():
-            claim = _claim(joined)
+            # A worker told to stop takes no new trial: it would be failed and requeued at once.
+            claim = _WAIT if _SIGNALS & signal.sigpending() else _claim(joined)
         if isinstance(claim, tuple):
             _run(*claim, target, threads, device, keep_checkpoints)
             continue

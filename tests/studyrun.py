@@ -35,6 +35,20 @@ def sqlite_url(path):
     return f"sqlite:///{path}"
 
 
+def assert_each_interrupted_trial_requeued_once(trials):
+    """Every interrupted (FAIL, no error) trial has one WAITING retry, counted by the trial first tried: a
+    worker whose parent died may have claimed a retry before it noticed, and then failed and requeued that."""
+    def first_tried(t):
+        return t.system_attrs.get("failed_trial", t.number)
+
+    interrupted = [t for t in trials if t.state == TrialState.FAIL]
+    assert interrupted and all("error" not in t.user_attrs for t in interrupted)
+    requeued = {first_tried(t): t for t in trials if t.state == TrialState.WAITING}
+    assert sorted(requeued) == sorted({first_tried(t) for t in interrupted})
+    assert len(requeued) == sum(t.state == TrialState.WAITING for t in trials)  # one retry each, no more
+    return interrupted, requeued
+
+
 def snapshot(study):
     return study.user_attrs, [(t.number, t.state, t.params, t.values, t.user_attrs, t.system_attrs,
                                t.intermediate_values, t.datetime_start, t.datetime_complete)

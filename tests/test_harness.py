@@ -30,8 +30,8 @@ from rig.config import TrainConfig, make_config
 from rig_autotune.cli import main as cli_main
 from reports.catalog import load_trajectories, open_catalog
 from rig.trainer import NonFiniteLossError
-from studyrun import (COMMAND, ROOT, alive, children, cli, harness_files, running_trials, snapshot, sqlite_url, start,
-                      storage_env, study_of, tree, worker_pid)
+from studyrun import (COMMAND, ROOT, alive, assert_each_interrupted_trial_requeued_once, children, cli, harness_files,
+                      running_trials, snapshot, sqlite_url, start, storage_env, study_of, tree, worker_pid)
 
 SMOKE = make_config("smoke")
 SCALE = SMOKE.n_e / TrainConfig().n_e  # the paper's counts in smoke units
@@ -210,7 +210,7 @@ def test_a_multi_objective_study_minimises_distance_and_cost_in_studies_of_its_o
         trials = study.get_trials()
         assert len(trials) == 3 and all(t.state == TrialState.COMPLETE for t in trials)
         for t in trials:
-            series, cost = t.user_attrs["series"], t.user_attrs["cost"]
+            series = t.user_attrs["series"]
             assert t.values[0] == pytest.approx(np.mean(series["image_distance"][-3:]))
             # the paper's units: smoke's counts are the paper's / 60
             assert t.values[1] == pytest.approx((sum(series["n_theta"]) + sum(series["n_e"])) * 60)
@@ -285,10 +285,7 @@ def test_a_stop_signal_stops_the_workers_and_a_rerun_resumes(tmp_path, sent, sig
     assert len(workers) == 2 and not any(alive(pid) for pid in workers)  # the parent waited for them
     trials = study_of(sqlite_url(db), NAMES[0]).get_trials()
     assert not [t for t in trials if t.state == TrialState.RUNNING]
-    interrupted = [t for t in trials if t.state == TrialState.FAIL]
-    assert interrupted and all("error" not in t.user_attrs for t in interrupted)
-    requeued = {t.system_attrs["failed_trial"]: t for t in trials if t.state == TrialState.WAITING}
-    assert sorted(requeued) == sorted(t.number for t in interrupted)
+    interrupted, requeued = assert_each_interrupted_trial_requeued_once(trials)
     if sent != signal.SIGINT:  # resuming is the same after any of them
         return
     resumed = cli(*args)

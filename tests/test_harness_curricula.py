@@ -1,6 +1,5 @@
 """E4's curricula run as confirmation studies of given values, with no TPE study before them."""
 
-import csv
 import subprocess
 import sys
 

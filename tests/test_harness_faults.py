@@ -24,8 +24,8 @@ from harness.storage import resolve
 from rig import checkpoint as checkpoints
 from rig.config import TrainConfig, make_config
 from rig.trainer import EpochStats, train
-from studyrun import (ROOT, children, cli, running_trials, sqlite_url, start, storage_env, study_of,
-                      wait_until_gone, worker_pid)
+from studyrun import (ROOT, assert_each_interrupted_trial_requeued_once, children, cli, running_trials, sqlite_url,
+                      start, storage_env, study_of, wait_until_gone, worker_pid)
 
 SMOKE = make_config("smoke")
 NAME = "nowall-autotune-smoke"
@@ -179,12 +179,34 @@ def test_kill_9_of_the_parent_stops_its_workers_and_requeues_their_trials(tmp_pa
     print(f"no worker left {seconds:.1f} s after kill -9 of the parent")
     trials = study_of(sqlite_url(db), NAME).get_trials()
     assert len(workers) == 2 and not [t for t in trials if t.state == TrialState.RUNNING]
-    interrupted = [t for t in trials if t.state == TrialState.FAIL]
-    assert interrupted and all("error" not in t.user_attrs for t in interrupted)
-    assert sorted(t.system_attrs["failed_trial"] for t in trials if t.state == TrialState.WAITING) == \
-           [t.number for t in interrupted]
+    assert_each_interrupted_trial_requeued_once(trials)
     assert all(trials[number].state == TrialState.COMPLETE and trials[number].params == params
                for number, params in complete.items())  # no stored trial lost
+
+
+def test_an_interrupt_is_not_counted_among_a_trials_retries(tmp_path, monkeypatch):
+    # A long trial of a study run in parts is stopped at the end of every part; after storage.MAX_RETRIES
+    # parts Optuna's retry callback would give it up, and TPE would sample a new one.
+    target, name = new_study(tmp_path, budget=1)
+    history = list(range(storage_module.MAX_RETRIES))  # retried for dead workers as often as allowed
+    study_of(target.url, name).add_trial(optuna.create_trial(
+        state=TrialState.WAITING, params={"xi": 1.0},
+        distributions={"xi": optuna.distributions.FloatDistribution(0.1, 2.0, log=True)},
+        system_attrs={"failed_trial": 0, "retry_history": history}))
+
+    def stopped(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(worker, "run_trial", stopped)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            worker.work(target, [name], threads=1)
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})  # work() leaves them blocked
+    [stopped_trial, requeued] = study_of(target.url, name).get_trials()
+    assert (stopped_trial.state, requeued.state) == (TrialState.FAIL, TrialState.WAITING)
+    assert requeued.params == {"xi": 1.0} and requeued.system_attrs["failed_trial"] == 0
+    assert requeued.system_attrs["retry_history"] == history  # the stop used none
 
 
 def test_a_worker_reads_a_lowered_budget_at_every_claim(tmp_path):
