@@ -202,7 +202,7 @@ def test_an_interrupt_is_not_counted_among_a_trials_retries(tmp_path, monkeypatc
         with pytest.raises(KeyboardInterrupt):
             worker.work(target, [name], threads=1)
     finally:
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})  # work() leaves them blocked
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, worker._SIGNALS)  # work() leaves them blocked
     [stopped_trial, requeued] = study_of(target.url, name).get_trials()
     assert (stopped_trial.state, requeued.state) == (TrialState.FAIL, TrialState.WAITING)
     assert requeued.params == {"xi": 1.0} and requeued.system_attrs["failed_trial"] == 0
