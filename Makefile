@@ -67,10 +67,12 @@ report: venv
 # on 127.0.0.1:PORT. OBJECTIVES=distance,cost (or distance,cpu) makes multi-objective TPE studies of their
 # own, <env>-<mode>-mo-cost-<profile>, minimising the image distance and the run's gradient updates + env
 # steps (or CPU seconds); `make report` draws their Pareto fronts. BF16=1 creates studies whose trials run
-# in bfloat16 (refused on a machine that does not compute it natively).
+# in bfloat16 (refused on a machine that does not compute it natively). A search over xi first pretrains its
+# VAE and is refused where the clips decide most of xi's range at that L (quick and paper); FORCE=1 runs it anyway.
 MODE    := both
 OBJECTIVES :=
 BF16    :=
+FORCE   :=
 WORKERS := 4
 TRIALS  :=
 STORAGE :=
@@ -83,7 +85,8 @@ study worker confirm dashboard report: export RIG_AUTOTUNE_STORAGE = $(STORAGE)
 endif
 study: venv system-deps
 	$(VENV)/bin/rig-autotune study --env '$(ENV)' --mode '$(MODE)' --profile '$(PROFILE)' --workers '$(WORKERS)' \
-		$(if $(TRIALS),--trials '$(TRIALS)') $(if $(OBJECTIVES),--objectives '$(OBJECTIVES)') $(if $(BF16),--bf16) $(WHERE)
+		$(if $(TRIALS),--trials '$(TRIALS)') $(if $(OBJECTIVES),--objectives '$(OBJECTIVES)') $(if $(BF16),--bf16) \
+		$(if $(FORCE),--force) $(WHERE)
 
 worker: venv system-deps
 	$(VENV)/bin/rig-autotune worker $(foreach s,$(STUDY),--study '$(s)') --workers '$(WORKERS)' $(WHERE)

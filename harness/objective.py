@@ -6,12 +6,14 @@ short window still measures where training ended rather than how fast it got the
 study (its plan's `objectives`, see OBJECTIVES) also minimises what the run cost.
 
 Each trial records (user attributes): method, mode, seed, config (the resolved TrainConfig),
-elbo_convention (the units of its -ELBO), worker (host:pid), series (a list per epochs.csv column, one
+elbo_convention (the units of its -ELBO), worker (host:pid), pretrain (the ElboTerms of its pretrained
+VAE: L after pretraining, what the rule sees first), series (a list per epochs.csv column, one
 entry per epoch), cost (totals), and after an exception its error (the worker records it, whatever
 raised); as intermediate values (single-objective studies) the image distance of every epoch; as an
 artifact the evaluation trajectories (`trajectories.npz`, id in the user attribute trajectories_artifact).
-Trials with the same env, seed and VAE settings share one pretrained VAE (rig.pretrain_cache), kept in
-the artifact folder's `pretrained/` for every worker of the study.
+Runs with the same env, pretraining seed and VAE settings share one pretrained VAE (rig.pretrain_cache),
+kept in the artifact folder's `pretrained/` for every worker: a TPE search pretrains once (its plan's
+vae_seed), a confirmation study once per seed.
 A retried trial (its worker died, or was interrupted) resumes from the checkpoint its earlier attempt
 saved after its last epoch; its series is then the whole run's, and resumed_from_epoch says where this
 attempt began (0: from the start). Its cost's wall_s and cpu_s count this attempt only.
@@ -67,7 +69,7 @@ def _configure(trial: optuna.Trial, plan: StudyPlan, threads: int, device: str) 
     else:
         overrides = {"xi": trial.suggest_float("xi", *plan.xi, log=True)}
     return make_config(plan.profile, env=plan.env, mode=mode, seed=seed, epochs=plan.epochs, threads=threads,
-                       device=device, sac_bf16=plan.bf16, vae_bf16=plan.bf16, **overrides)
+                       device=device, sac_bf16=plan.bf16, vae_bf16=plan.bf16, vae_seed=plan.vae_seed, **overrides)
 
 
 def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifactStore, threads: int,
@@ -90,12 +92,13 @@ def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifac
         recorder.save(artifacts, wall_s=time.perf_counter() - wall, cpu_s=time.process_time() - cpu)
 
     try:
-        train(config, recorder, pretrain_cache, checkpoint, resume)
+        result = train(config, recorder, pretrain_cache, checkpoint, resume)
     except Exception:  # pruned, NaN, out of memory, ...: the epochs done are kept; the worker records why
         save()
         raise
     # Not saved on KeyboardInterrupt: the trial is requeued, and its retry must not inherit a partial series.
     save()
+    trial.set_user_attr("pretrain", dataclasses.asdict(result.pretrain))
     return objective_values(plan, recorder.series()["image_distance"], recorder.cost)
 
 

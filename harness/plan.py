@@ -59,6 +59,10 @@ class StudyPlan:
     objectives: tuple[str, ...] = DISTANCE_ONLY
     """what the trials minimise (harness.objective.OBJECTIVES), the image distance first; more than one:
     a multi-objective study, whose best trials are a Pareto front"""
+    vae_seed: int | None = None
+    """tpe: every trial's VAE pretrains with this seed, one pretraining for the whole search (common random
+    numbers: trials differ by their parameters and run seed, not by their VAE); None: each run's own seed
+    (confirmation runs, which pretrain per seed, and every plan stored before the field existed)"""
     bf16: bool = False
     """every trial runs the SAC's and the VAE's hidden layers in bfloat16 (rig.precision), so every worker's
     device must compute it natively; False (float32) in every plan stored before the field existed"""
@@ -69,7 +73,8 @@ class StudyPlan:
         return cls(kind=kind, env=definition.env, profile=profile, mode=mode, budget=budget, seed=definition.seed,
                    epochs=scaled_epochs(definition, profile), objective_epochs=definition.objective_epochs,
                    n_e=definition.n_e, n_b=definition.n_b, n_theta=definition.n_theta, xi=definition.xi,
-                   heartbeat_s=heartbeat_s, objectives=objectives, bf16=bf16)
+                   heartbeat_s=heartbeat_s, objectives=objectives, bf16=bf16,
+                   vae_seed=definition.seed if kind == "tpe" else None)
 
     @property
     def grace_period_s(self) -> int:
@@ -85,6 +90,7 @@ class StudyPlan:
         values = dict(study.user_attrs[PLAN_ATTR])
         values.setdefault("objectives", DISTANCE_ONLY)
         values.setdefault("bf16", False)
+        values.setdefault("vae_seed", None)
         for name in ("n_e", "n_b", "n_theta", "xi", "objectives"):  # the storage gives JSON lists back
             values[name] = tuple(values[name])
         return cls(**values)

@@ -5,6 +5,9 @@ A multi-objective TPE study (distance and a cost) is a study of its own name (ha
 with one direction per objective and the objectives' names as metric names, which optuna-dashboard
 shows on its Pareto-front plot. Its workers sample with Optuna's multi-objective TPE (harness.worker).
 
+Before workers start on a search over xi, `check_xi_range` pretrains the search's shared VAE (which its
+trials then find in the cache) and refuses a search whose xi range the clips mostly decide.
+
 Confirmation runs are enqueued trials (`enqueue_trial`): their parameters are fixed, their user
 attributes say method, mode and seed, and the workers take them as WAITING trials; TPE never samples
 in a confirmation study.
@@ -21,6 +24,7 @@ from harness.definition import GIVEN, OPTUNA_BEST, Counts, Mode, StudyDefinition
 from harness.objective import OBJECTIVES
 from harness.plan import DISTANCE_ONLY, PLAN_ATTR, StudyPlan, Tally, study_name
 from harness.storage import StorageTarget, load_study
+from rig.config import REGIME_PROFILES, make_config
 
 
 def prepare_tpe(target: StorageTarget, definition: StudyDefinition, modes: list[Mode], profile: str,
@@ -43,6 +47,31 @@ def prepare_tpe(target: StorageTarget, definition: StudyDefinition, modes: list[
                                                                                        budget=budget).to_attr())
             target.record_artifacts(load_study(storage, name))
     return list(plans)
+
+
+def check_xi_range(target: StorageTarget, plan: StudyPlan, threads: int, device: str) -> str:
+    """Pretrains the search's shared VAE (into the study's cache, where its trials find it) and says what
+    the rule makes of its L (xi_range_line)."""
+    from rig.trainer import pretrain
+
+    config = make_config(plan.profile, env=plan.env, mode="autotune", seed=plan.seed, vae_seed=plan.vae_seed,
+                         threads=threads, device=device, vae_bf16=plan.bf16)
+    return xi_range_line(pretrain(config, target.pretrain_cache()).neg_elbo, plan)
+
+
+def xi_range_line(neg_elbo: float, plan: StudyPlan) -> str:
+    """One line on L after pretraining and the share of plan.xi in which N_e sits at a bound; ValueError
+    when that share is over half at a profile meant to be in the paper's regime: the search would then
+    compare the bounds rather than the method."""
+    from rig.calibrate import clipped_share
+
+    share = clipped_share(neg_elbo, make_config(plan.profile), plan.xi)
+    line = (f"{plan.env} at {plan.profile}: L = {neg_elbo:,.0f} after pretraining, so N_e sits at a bound for "
+            f"{share:.0%} of xi in [{plan.xi[0]:g}, {plan.xi[1]:g}]")
+    if share > 0.5 and plan.profile in REGIME_PROFILES:
+        raise ValueError(f"{line}: a search over xi would mostly compare the bounds (see `rig-autotune calibrate`); "
+                         f"--force runs it anyway")
+    return line
 
 
 def prepare_confirm(target: StorageTarget, definition: StudyDefinition, profile: str, seeds: int,

@@ -25,7 +25,9 @@ class TrainConfig:
     mode: Mode = "autotune"
     """autotune: N_e, N_b, N_theta from xi * (-beta-ELBO); fixed: plain RIG with n_e, n_b, n_theta"""
     seed: int = 0
-    """seeds numpy, torch and the env"""
+    """seeds numpy, torch and the envs of the run (everything after the VAE's pretraining)"""
+    vae_seed: int | None = None
+    """seeds the VAE's weights, pretraining images and batches (None: `seed`); a search's trials share one"""
     profile: str = "paper"
     """the profile these values came from (recorded, not used)"""
     epochs: int = 50
@@ -122,6 +124,7 @@ class TrainConfig:
         _check(self.mode in ("autotune", "fixed"), f"mode must be 'autotune' or 'fixed', got {self.mode!r}")
         _check(math.isfinite(self.xi) and self.xi > 0, f"xi must be finite and > 0, got {self.xi}")
         _check(self.seed >= 0, f"seed must be >= 0, got {self.seed}")  # numpy's SeedSequence takes no negative seed
+        _check(self.vae_seed is None or self.vae_seed >= 0, f"vae_seed must be >= 0, got {self.vae_seed}")
         _check(self.count_scale > 0, f"count_scale must be > 0, got {self.count_scale}")
         _check(self.beta >= 0, f"beta must be >= 0, got {self.beta}")
         _check(self.elbo_convention in get_args(Convention),
@@ -145,6 +148,11 @@ class TrainConfig:
         _check(self.curriculum_scale > 0, f"curriculum_scale must be > 0, got {self.curriculum_scale}")
         _check(0 < self.gamma <= 1 and 0 < self.tau <= 1, "gamma and tau must be in (0, 1]")
         _check(len(self.hidden_sizes) >= 1 and min(self.hidden_sizes) >= 1, "hidden_sizes must be positive")
+
+    @property
+    def pretrain_seed(self) -> int:
+        """the seed of the VAE's pretraining: vae_seed, or the run's seed"""
+        return self.seed if self.vae_seed is None else self.vae_seed
 
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), indent=2)
@@ -197,6 +205,10 @@ PROFILES: dict[str, dict] = {
         hidden_sizes=(32, 32), batch_size=64,
     ),
 }
+
+REGIME_PROFILES = frozenset({"paper", "quick"})
+"""the profiles whose L must be the paper's (SPEC 6), so that the clips never decide a search over xi at them;
+smoke's L is what two passes over 90 images leave, and its studies take seconds"""
 
 FIELD_NAMES = frozenset(f.name for f in dataclasses.fields(TrainConfig))
 

@@ -1,11 +1,11 @@
 """Pretrained VAEs kept on disk, so that runs which would pretrain the same VAE do it once.
 
-Every run with the same env, seed and VAE settings renders the same goal images and pretrains the
-same VAE: both TPE studies' trial n (they share seed n), every method of a confirmation seed, a
-retried trial. The cache holds what pretraining leaves behind, so that a run which finds it goes on
-bit for bit as if it had pretrained itself (a test compares whole runs): the VAE's weights and Adam
-state, the held-out L, the torch random state after pretraining, and the exploration env's random
-state after rendering the goal images (its reset draws everything else afresh).
+Pretraining draws only from its own streams, seeded by config.pretrain_seed (vae_seed, else the run's
+seed), and the run's streams start afresh after it. So every run with the same env, pretraining seed
+and VAE settings pretrains the same VAE: every trial of a TPE search (they share vae_seed), every method
+of a confirmation seed, a retried trial. The cache holds what pretraining leaves behind, the VAE's
+weights and Adam state and its held-out L, and a run which finds it goes on bit for bit as if it had
+pretrained itself (a test compares whole runs).
 
 One file per key, written atomically (rig.checkpoint.write_atomically), loaded with `torch.load(weights_only=True)`
 (tensors and plain values only, never pickled objects). A file lock per key makes a run wait while
@@ -27,10 +27,10 @@ from rig.checkpoint import write_atomically
 from rig.config import TrainConfig
 from rig.vae import ElboTerms
 
-FORMAT = 2
+FORMAT = 3
 """bumped whenever what pretraining does or what an entry holds changes, so old entries are not used"""
 
-KEY_FIELDS = ("seed", "max_path_length", "threads", "device", "latent_dim", "beta", "elbo_convention", "vae_lr",
+KEY_FIELDS = ("pretrain_seed", "max_path_length", "threads", "device", "latent_dim", "beta", "elbo_convention", "vae_lr",
               "vae_pretrain_images", "vae_pretrain_epochs", "vae_pretrain_batch_size")
 """the config fields pretraining depends on (besides the first stage's env); threads, since the number of
 threads can change the order of a sum and so the last bits"""
@@ -44,12 +44,6 @@ class Pretrained:
     """VAETrainer.state_dict(): the VAE and its Adam"""
     terms: ElboTerms
     """held-out L of the pretrained VAE"""
-    torch_rng: torch.Tensor
-    """torch's CPU random state after pretraining"""
-    cuda_rng: torch.Tensor | None
-    """the VAE's CUDA device's random state after pretraining (None on the CPU)"""
-    env_rng: dict
-    """the exploration env's np_random bit-generator state after the goal images"""
 
 
 def key(config: TrainConfig, env_name: str) -> str:
@@ -77,11 +71,10 @@ class PretrainCache:
             return None
         try:
             saved = torch.load(path, weights_only=True)
-            return Pretrained(trainer=saved["trainer"], terms=ElboTerms(**saved["terms"]), torch_rng=saved["torch_rng"],
-                              cuda_rng=saved["cuda_rng"], env_rng=saved["env_rng"])
+            return Pretrained(trainer=saved["trainer"], terms=ElboTerms(**saved["terms"]))
         except Exception:  # noqa: BLE001 - truncated, foreign or old: recomputed and replaced
             return None
 
     def store(self, entry: str, pretrained: Pretrained) -> None:
-        write_atomically({**{f.name: getattr(pretrained, f.name) for f in dataclasses.fields(Pretrained)},
-                          "terms": dataclasses.asdict(pretrained.terms)}, self.folder / f"{entry}.pt")
+        write_atomically({"trainer": pretrained.trainer, "terms": dataclasses.asdict(pretrained.terms)},
+                         self.folder / f"{entry}.pt")

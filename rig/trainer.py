@@ -122,48 +122,49 @@ class _Start:
 def _start(config: TrainConfig, env_name: str, cache: PretrainCache | None = None) -> _Start:
     if config.threads:
         torch.set_num_threads(config.threads)
+    vae_trainer, terms = _pretrained(config, env_name, cache)
+    # The run's own streams start here, whatever pretraining drew: runs that share a pretrained VAE
+    # (config.vae_seed) differ only by their seed and parameters.
     torch.manual_seed(config.seed)
-    buffer_rng, goal_rng, vae_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(config.seed).spawn(3))
+    buffer_rng, goal_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(config.seed).spawn(2))
     env, eval_env = _make_envs(env_name, config, stage=0)
-    # Built on the CPU and then moved: the same weights on every device.
-    vae = ConvVAE(config.latent_dim, config.vae_bf16).to(config.device)
-    vae_trainer = VAETrainer(vae, config.beta, config.vae_lr, config.elbo_convention)
-    terms = _pretrained(vae_trainer, env, config, env_name, vae_rng, cache)
     return _Start(buffer_rng, goal_rng, env, eval_env, vae_trainer, terms)
 
 
-def _pretrained(trainer: VAETrainer, env: gym.Env, config: TrainConfig, env_name: str, rng: np.random.Generator,
-                cache: PretrainCache | None) -> ElboTerms:
-    """Pretraining on goal images rendered by `env`, or its result from the cache: the same state, bit for bit."""
+def _pretrained(config: TrainConfig, env_name: str, cache: PretrainCache | None) -> tuple[VAETrainer, ElboTerms]:
+    """The VAE pretrained on goal images of `env_name`, from config.pretrain_seed's streams alone, or the
+    same VAE from the cache."""
+    torch_seed, images_seed, batches_seed = np.random.SeedSequence([config.pretrain_seed, 1]).spawn(3)
+    torch.manual_seed(int(torch_seed.generate_state(1)[0]))
+    # Built on the CPU and then moved: the same weights on every device.
+    vae = ConvVAE(config.latent_dim, config.vae_bf16).to(config.device)
+    trainer = VAETrainer(vae, config.beta, config.vae_lr, config.elbo_convention)
+
+    def pretrained() -> ElboTerms:
+        env = make_env(env_name, config.max_path_length)
+        env.reset(seed=int(images_seed.generate_state(1)[0]))
+        images = _goal_images(env, config.vae_pretrain_images)
+        env.close()
+        return _pretrain_vae(trainer, images, config, np.random.default_rng(batches_seed))
+
     if cache is None:
-        return _pretrain_vae(trainer, _goal_images(env, config.vae_pretrain_images), config, rng)
-    device = trainer.vae.device
+        return trainer, pretrained()
     entry = key(config, env_name)
     with cache.lock(entry):
         found = cache.load(entry)
         if found is None:
-            terms = _pretrain_vae(trainer, _goal_images(env, config.vae_pretrain_images), config, rng)
-            cache.store(entry, Pretrained(
-                trainer=trainer.state_dict(), terms=terms,
-                torch_rng=torch.get_rng_state(),
-                cuda_rng=torch.cuda.get_rng_state(device) if device.type == "cuda" else None,
-                env_rng=env.unwrapped.np_random.bit_generator.state))
-            return terms
+            terms = pretrained()
+            cache.store(entry, Pretrained(trainer=trainer.state_dict(), terms=terms))
+            return trainer, terms
     trainer.load_state_dict(found.trainer)
-    torch.set_rng_state(found.torch_rng)
-    if device.type == "cuda":
-        torch.cuda.set_rng_state(found.cuda_rng, device)
-    env.unwrapped.np_random.bit_generator.state = found.env_rng
-    return found.terms
+    return trainer, found.terms
 
 
-def pretrain(config: TrainConfig) -> ElboTerms:
+def pretrain(config: TrainConfig, cache: PretrainCache | None = None) -> ElboTerms:
     """The held-out L of the VAE pretrained as `train(config)` pretrains it (the same numbers), without
-    the run: what the auto-tune rule will see, for a calibration before spending hours."""
-    setup = _start(config, env_schedule(config.env, config.curriculum_scale)[0][1])
-    setup.env.close()
-    setup.eval_env.close()
-    return setup.pretrain
+    the run: what the auto-tune rule will see, for a calibration before spending hours. With `cache`,
+    the runs that follow find it there."""
+    return _pretrained(config, env_schedule(config.env, config.curriculum_scale)[0][1], cache)[1]
 
 
 _DEFAULTS = dataclasses.asdict(TrainConfig())

@@ -168,6 +168,9 @@ def _add_study(subparsers) -> None:
     p.add_argument("--trials", type=positive, help="COMPLETE trials per study (default: the definition's, 40)")
     _add_objectives_arg(p)
     _add_bf16_arg(p)
+    p.add_argument("--force", action="store_true",
+                   help="run a search over xi even where the clips decide most of its range at L after "
+                        "pretraining (refused by default: such a search compares the bounds, not the method)")
     p.add_argument("--heartbeat", type=positive, default=30,
                    help="seconds between a running trial's heartbeats, for new studies; a trial silent for 3x "
                         "as long is failed and retried (default 30)")
@@ -269,8 +272,10 @@ def _add_dashboard(subparsers) -> None:
 def _study(args) -> None:
     from harness.definition import load
     from harness.devices import for_workers, require_bf16
+    from harness.launch import default_threads
     from harness.objective import parse_objectives
-    from harness.prepare import prepare_tpe
+    from harness.plan import StudyPlan
+    from harness.prepare import check_xi_range, prepare_tpe
     from harness.storage import resolve
     from rig.envs import env_schedule
 
@@ -284,6 +289,10 @@ def _study(args) -> None:
             require_bf16(devices)
         target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=False)
         target.check_artifacts()
+        if "autotune" in modes and not args.force:  # before any study is created: a refusal stores nothing
+            plan = StudyPlan.create(definition, "tpe", "autotune", args.profile, 1, args.heartbeat, objectives, args.bf16)
+            print(check_xi_range(target, plan, args.threads or default_threads(args.workers), devices[0].device),
+                  file=sys.stderr)
         names = prepare_tpe(target, definition, modes, args.profile, args.trials or definition.trials, args.heartbeat,
                             objectives, args.bf16)
     except ValueError as error:

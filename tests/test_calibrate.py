@@ -42,3 +42,30 @@ def test_calibrate_bad_input_is_one_line():
     result = subprocess.run([sys.executable, "-m", "rig_autotune", "calibrate", "--xi", "-1", "--profile", "smoke"],
                             capture_output=True, text=True)
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1 and "xi" in result.stderr
+
+
+def _plan(profile):
+    from harness.definition import load
+    from harness.plan import StudyPlan
+
+    return StudyPlan.create(load("multiwall"), "tpe", "autotune", profile, 40, 30)
+
+
+def test_a_search_whose_xi_range_the_clips_decide_is_refused_at_a_faithful_profile():
+    from harness.prepare import xi_range_line
+
+    # quick: N_e = xi * L / 10 in [10, 600]; L = 3,000 keeps all of xi in [0.1, 2] inside the clips
+    assert "N_e sits at a bound for 0% of xi" in xi_range_line(3_000.0, _plan("quick"))
+    with pytest.raises(ValueError, match=r"L = 20,776 after pretraining, so N_e sits at a bound for 65% .* --force"):
+        xi_range_line(20_776.0, _plan("quick"))  # quick's multiwall L before the VAE trained enough
+    assert "100% of xi" in xi_range_line(1e6, _plan("smoke"))  # smoke studies are for tests: said, not refused
+
+
+def test_a_study_over_xi_says_what_the_rule_makes_of_its_pretrained_l(tmp_path):
+    result = subprocess.run([sys.executable, "-m", "rig_autotune", "study", "--env", "nowall", "--profile", "smoke",
+                             "--mode", "autotune", "--trials", "1", "--workers", "1", "--db", str(tmp_path / "s.db")],
+                            capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "nowall at smoke: L = " in result.stderr and "after pretraining, so N_e sits at a bound" in result.stderr
+    # the search's one pretraining, which its trial found in the cache
+    assert len(list((tmp_path / "s.db-artifacts" / "pretrained").glob("*.pt"))) == 1

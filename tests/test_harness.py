@@ -110,9 +110,13 @@ def test_every_trial_records_its_epochs_costs_and_trajectories(smoke):
         assert len(seeds) == 8
 
 
-def test_trials_with_the_same_seed_share_one_pretrained_vae(smoke):
-    # trial k of either study trains with seed k: 16 trials, 8 pretrainings, in the artifact folder
-    assert len(list(Path(f"{smoke['db']}-artifacts", "pretrained").glob("*.pt"))) == 8
+def test_every_trial_of_both_searches_shares_one_pretrained_vae(smoke):
+    # 16 trials of 8 seeds, one pretraining (the plans' vae_seed), whose L every trial records
+    assert len(list(Path(f"{smoke['db']}-artifacts", "pretrained").glob("*.pt"))) == 1
+    trials = [t for name in NAMES for t in study_of(smoke["url"], name).get_trials()]
+    assert len({t.user_attrs["seed"] for t in trials}) == 8
+    assert len({json.dumps(t.user_attrs["pretrain"]) for t in trials}) == 1
+    assert {t.user_attrs["config"]["vae_seed"] for t in trials} == {load("nowall").seed}
 
 
 def test_rerunning_the_same_command_adds_and_changes_nothing(smoke):

@@ -54,3 +54,15 @@ def test_an_unreadable_entry_is_recomputed_and_replaced(tmp_path, monkeypatch):
     assert train(config, pretrain_cache=cache).pretrain == expected
     assert cache.load(key(config, "nowall")).terms == expected
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary file left behind
+
+
+def test_runs_that_share_a_vae_seed_share_its_pretraining_and_nothing_else(tmp_path, monkeypatch):
+    pretrainings = _count_pretrainings(monkeypatch)
+    cache = PretrainCache(tmp_path)
+    first, second = (train(make_config("smoke", epochs=1, threads=1, seed=seed, vae_seed=7), pretrain_cache=cache)
+                     for seed in (1, 2))
+    assert len(pretrainings) == 1 and first.pretrain == second.pretrain
+    assert _epochs(first) != _epochs(second)  # the run's own streams follow its seed
+    # and the same VAE as a run whose own seed is 7
+    assert train(make_config("smoke", epochs=1, threads=1, seed=7), pretrain_cache=cache).pretrain == first.pretrain
+    assert len(pretrainings) == 1
