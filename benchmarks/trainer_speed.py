@@ -5,7 +5,8 @@
 - Navigation frames per second, one env stepping and batched rendering.
 - VAE training steps per second.
 - The share of one quick-profile epoch's time spent in each phase.
-- The CPU seconds of one quick trial that pretrains its VAE and of one that finds it in the cache.
+- The CPU seconds of one quick trial that pretrains its VAE and of one that finds it in the cache, at
+  today's quick and at its earlier VAE settings, amortised as a study runs them.
 - With a GPU: SAC at the paper's sizes against SB3 on the same GPU, VAE steps/s and one paper-profile
   epoch's phases there (benchmarks.gpu_check measures more, for the issue's closing note).
 """
@@ -159,11 +160,15 @@ def _epoch_share_lines(profile: str = "quick", device: str = "cpu", threads: int
     return lines
 
 
+EARLIER_QUICK = dict(vae_pretrain_images=1000, vae_pretrain_epochs=25, vae_batches=30)
+"""quick's VAE settings before its VAE trained enough for L to be the paper's (issue 21), to cost side by side"""
+
+
 def _trial_lines(threads: int = 1) -> list[str]:
-    """CPU seconds of one quick trial (nowall, fixed mode at quick's reference counts) that pretrains its
-    VAE, of the same trial again, which finds the VAE in the cache (the same run, bit for bit), and, where
-    the CPU computes bfloat16 natively, of the trial with the VAE in bfloat16 (pretraining too; SAC's
-    bfloat16 is slower at quick's sizes, the SAC lines above show)."""
+    """CPU seconds of one quick trial (nowall, fixed mode at quick's reference counts) that pretrains its VAE
+    and of the same trial from the pretrained-VAE cache (the same run, bit for bit), at today's quick and at
+    its earlier VAE settings, each amortised as a 40 + 40 TPE study runs it; and, where the CPU computes
+    bfloat16 natively, the trial with the VAE in bfloat16 (SAC's bfloat16 is slower at quick's sizes)."""
     import tempfile
 
     from rig import precision
@@ -172,7 +177,7 @@ def _trial_lines(threads: int = 1) -> list[str]:
     from rig.trainer import train
 
     config = make_config("quick", mode="fixed", threads=threads)
-    runs = [config, config]
+    runs = [dataclasses.replace(config, **EARLIER_QUICK)] * 2 + [config] * 2
     if precision.native("cpu"):
         runs.append(dataclasses.replace(config, vae_bf16=True))
     with tempfile.TemporaryDirectory() as folder:
@@ -181,22 +186,26 @@ def _trial_lines(threads: int = 1) -> list[str]:
             start = time.process_time()
             results.append(train(run_config, pretrain_cache=cache))
             cpu.append(time.process_time() - start)
-    ran = results[1].epochs
+    ran = results[3].epochs
     phases = {p[:-2]: sum(getattr(e, p) for e in ran) for p in ("explore_s", "update_s", "eval_s", "vae_s")}
     shares = ", ".join(f"{name} {seconds:.1f} s" for name, seconds in phases.items())
-    # A TPE trial k shares its seed with the other study's trial k; a confirmation seed serves 5 methods.
-    studies = 0.5 * cpu[0] + 0.5 * cpu[1]
-    confirm = 0.2 * cpu[0] + 0.8 * cpu[1]
-    lines = [f"quick trial (nowall, fixed, N_e = N_theta = 300, N_b = 30,000): {cpu[0]:5.1f} CPU-s pretraining its VAE, "
-             f"{cpu[1]:5.1f} CPU-s from the cache ({cpu[0] / cpu[1]:.2f}x); epochs' wall: {shares}",
-             f"expected CPU-s per trial with the cache: {studies:5.1f} in a pair of TPE studies (half the trials "
-             f"pretrain), {confirm:5.1f} in a confirmation study (a fifth), against {cpu[0]:5.1f} without it"]
-    if len(cpu) < 3:
+    # Earlier, TPE trial k shared its VAE with the other study's trial k (half the trials pretrained); now the
+    # 80 trials of both studies share one. A confirmation seed serves 5 methods, then and now.
+    earlier, today = 0.5 * cpu[0] + 0.5 * cpu[1], cpu[2] / 80 + cpu[3] * 79 / 80
+    lines = [f"quick trial (nowall, fixed, N_e = N_theta = 300, N_b = 30,000): {cpu[2]:5.1f} CPU-s pretraining its VAE "
+             f"(L {results[2].pretrain.neg_elbo:,.0f}), {cpu[3]:5.1f} from the cache; epochs' wall: {shares}",
+             f"quick trial at the earlier VAE settings ({', '.join(f'{k} {v}' for k, v in EARLIER_QUICK.items())}): "
+             f"{cpu[0]:5.1f} CPU-s pretraining (L {results[0].pretrain.neg_elbo:,.0f}), {cpu[1]:5.1f} from the cache",
+             f"a trial amortised over a 40 + 40 TPE study: {today:5.1f} CPU-s today (one pretraining for the search), "
+             f"{earlier:5.1f} at the earlier settings (one per seed), ratio {today / earlier:.2f}x (target <= 2x); "
+             f"in a confirmation study (a pretraining per seed, 5 methods): {0.2 * cpu[2] + 0.8 * cpu[3]:5.1f} "
+             f"against {0.2 * cpu[0] + 0.8 * cpu[1]:5.1f}"]
+    if len(cpu) < 5:
         return lines + ["quick trial in bfloat16: skipped, this CPU has no AMX or AVX-512 BF16 (it would only be slower)"]
-    fp32, bf16 = results[0], results[2]
+    fp32, bf16 = results[2], results[4]
     final = [sum(e.image_distance for e in r.epochs[-3:]) / 3 for r in (fp32, bf16)]
-    return lines + [f"quick trial with the VAE in bfloat16 (pretraining it): {cpu[2]:5.1f} CPU-s against "
-                    f"float32's {cpu[0]:5.1f} ({cpu[0] / cpu[2]:.2f}x); pretrained L {bf16.pretrain.neg_elbo:,.0f} "
+    return lines + [f"quick trial with the VAE in bfloat16 (pretraining it): {cpu[4]:5.1f} CPU-s against "
+                    f"float32's {cpu[2]:5.1f} ({cpu[2] / cpu[4]:.2f}x); pretrained L {bf16.pretrain.neg_elbo:,.0f} "
                     f"vs {fp32.pretrain.neg_elbo:,.0f}, image distance over the last 3 epochs {final[1]:.2f} vs "
                     f"{final[0]:.2f} (one seed: training in bfloat16 takes another path)"]
 

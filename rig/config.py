@@ -171,17 +171,21 @@ def _check(ok: bool, message: str) -> None:
 
 
 def _scaled_counts(scale: float) -> dict:
-    """The paper's counts, their bounds, warm-up and pretraining images times `scale`, with it as count_scale."""
+    """The paper's counts, their bounds, warm-up and the VAE's fine-tuning batches times `scale`, with it as
+    count_scale."""
     paper = TrainConfig()
-    names = ("n_e", "n_b", "n_theta", "n_min", "n_max", "n_b_min", "n_b_max", "warmup_steps", "vae_pretrain_images")
+    names = ("n_e", "n_b", "n_theta", "n_min", "n_max", "n_b_min", "n_b_max", "warmup_steps", "vae_batches")
     return {"count_scale": scale, **{name: round(getattr(paper, name) * scale) for name in names}}
 
 
 # A profile changes sizes and counts only. `quick` scales every count of the paper by 1/10 (N_e, N_b,
-# N_theta, their bounds, warm-up, pretraining images, and through count_scale the auto-tuned counts)
-# and shrinks the networks, batches and VAE passes (the VAE is half of a quick epoch's time), so that
-# one run costs about a core-minute and a 40-trial, 4-worker study fits in well under an hour on 2
-# cores. At that size the point still learns to reach its goals on nowall (tests/test_learning.py).
+# N_theta, their bounds, warm-up, the VAE's fine-tuning batches, and through count_scale the auto-tuned
+# counts) and shrinks the networks and batches, so that one run costs a few core-minutes. Its VAE still
+# trains enough that L is the paper profile's within 2x at every stage (SPEC 6; results/quick/REPORT.md's
+# regime table): pretraining on 3,000 goal images for 100 passes is 4,300 steps, 61% of the paper's 7,031
+# (1,000 images for 25 passes left L 2-7x the paper's, and the clips decided the rule). A search's trials
+# share one pretraining (StudyPlan.vae_seed), so its cost hardly counts there. At that size the point still
+# learns to reach its goals on nowall (tests/test_learning.py).
 # `smoke` is a few seconds, for tests: its counts are the smallest that exercise every path, so only
 # N_e's default follows its count_scale exactly.
 PROFILES: dict[str, dict] = {
@@ -190,8 +194,8 @@ PROFILES: dict[str, dict] = {
         _scaled_counts(0.1),
         epochs=15, curriculum_scale=0.3,
         eval_episodes=5,
-        vae_pretrain_epochs=25,
-        vae_batches=30, elbo_batches=10,
+        vae_pretrain_images=3_000, vae_pretrain_epochs=100,
+        elbo_batches=10,
         hidden_sizes=(128, 128), batch_size=256,
     ),
     "smoke": dict(

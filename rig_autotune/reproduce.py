@@ -2,7 +2,8 @@
 
 The experiments run in order at one profile; a rerun resumes where the last one stopped. Each step is one of
 the project's own commands, which also works on its own and itself resumes: E1 (`python -m
-experiments.elbo_diversity`), then per env of E2 the two TPE studies (`rig-autotune study`) and the
+experiments.elbo_diversity`), the regime at this profile (`python -m experiments.elbo_regime`: L through
+one autotune run per env, for the report's comparison with the paper profile's), then per env of E2 the two TPE studies (`rig-autotune study`) and the
 confirmation runs (`rig-autotune confirm`, whose push runs also give E3's coverage), then the curricula of E4
 (`rig-autotune confirm` on their given values), then `python -m reports`. A step whose trials are all stored
 is skipped. Before each step a line gives the plan's progress in trials and an ETA from the mean duration of
@@ -62,6 +63,10 @@ def plan(profile: str, out: Path, workers: int, envs: tuple[str, ...] = E2_ENVS,
         db = out / "elbo-diversity.db"
         steps.append(Step("E1: -ELBO against image diversity (MNIST classes, reach camera and workspace)",
                           ("experiments.elbo_diversity", "--profile", profile, "--db", str(db)), db, (), count))
+    db = out / "elbo-regime.db"  # the paper profile's runs there are hours each: python -m experiments.elbo_regime
+    steps.append(Step("the regime: L through an autotune run at the paper's xi, on every env of E2",
+                      ("experiments.elbo_regime", "--profile", profile, "--db", str(db), "--runs",
+                       str(out / "elbo-regime-runs"), "--envs", *envs), db, (), len(envs)))
     run_args = ("--profile", profile, "--workers", str(workers))
     for env in envs:
         definition, db = load(env), out / f"{env}.db"

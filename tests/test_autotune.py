@@ -25,7 +25,7 @@ def test_lower_clip_leaves_n_b_below_l_times_n_e_as_the_reference():
 def test_quick_profile_scales_every_count_of_the_paper_by_its_count_scale():
     paper, quick = make_config("paper"), make_config("quick")
     assert quick.count_scale == 0.1
-    for name in ("n_e", "n_b", "n_theta", "n_min", "n_max", "n_b_min", "n_b_max", "warmup_steps"):
+    for name in ("n_e", "n_b", "n_theta", "n_min", "n_max", "n_b_min", "n_b_max", "warmup_steps", "vae_batches"):
         assert getattr(quick, name) == round(getattr(paper, name) * quick.count_scale), name
 
 

@@ -8,10 +8,10 @@ from rig_autotune.reproduce import plan, progress
 def test_the_quick_plan_covers_every_experiment_in_order():
     steps = plan("quick", Path("results/quick"), workers=4)
     names = [s.name.split(":")[0] for s in steps]
-    assert names == ["E1", "E2 nowall", "E2 nowall", "E2 multiwall", "E2 multiwall", "E2 push", "E2 push",
+    assert names == ["E1", "the regime", "E2 nowall", "E2 nowall", "E2 multiwall", "E2 multiwall", "E2 push", "E2 push",
                      "E2 multipush", "E2 multipush", "E4 nav-curriculum", "E4 robot-curriculum", "the report"]
     # 40 TPE trials per mode; 10 seeds x (best fixed, best xi, 3 limited baselines); 10 x 2 per curriculum
-    assert [s.trials for s in steps[1:]] == [80, 50] * 4 + [20, 20, 0]
+    assert [s.trials for s in steps[1:]] == [4] + [80, 50] * 4 + [20, 20, 0]
     assert all(s.db.parent == Path("results/quick") for s in steps)
     assert set(steps[-1].command[steps[-1].command.index("--db") + 1:]) >= {str(s.db) for s in steps[:-1]}
 
@@ -19,7 +19,8 @@ def test_the_quick_plan_covers_every_experiment_in_order():
 def test_the_report_of_a_part_of_the_plan_reads_every_db_already_in_the_folder(tmp_path):
     (tmp_path / "earlier.db").touch()  # stored by an earlier part, e.g. `--envs nowall`
     report = plan("quick", tmp_path, 4, ("push",), (), False)[-1]
-    assert report.command[report.command.index("--db") + 1:] == (str(tmp_path / "earlier.db"), str(tmp_path / "push.db"))
+    assert report.command[report.command.index("--db") + 1:] == tuple(
+        str(tmp_path / name) for name in ("earlier.db", "elbo-regime.db", "push.db"))
 
 
 def test_a_small_plan_runs_every_step_and_a_rerun_runs_none(tmp_path):
@@ -28,9 +29,9 @@ def test_a_small_plan_runs_every_step_and_a_rerun_runs_none(tmp_path):
     first = subprocess.run(args, capture_output=True, text=True, timeout=900)
     assert first.returncode == 0, first.stderr[-2000:]
     steps = plan("smoke", tmp_path, 2, ("nowall",), (), False, 1, 1)
-    assert [progress(s, "smoke").done for s in steps] == [2, 5, 0]
+    assert [progress(s, "smoke").done for s in steps] == [1, 2, 5, 0]
     assert (tmp_path / "REPORT.md").exists() and any((tmp_path / "figures").glob("*.png"))
     again = subprocess.run(args, capture_output=True, text=True, timeout=900)
     assert again.returncode == 0, again.stderr[-2000:]
     assert "joined" not in again.stderr  # no worker was started: every study step was already done
-    assert "plan 7/7 trials" in again.stderr
+    assert "plan 8/8 trials" in again.stderr
