@@ -1,8 +1,9 @@
-"""The MuJoCo robot envs: gymnasium conformance, determinism, images, pushing, goals (reachable, in view),
-the hand box, the arm."""
+"""The MuJoCo robot envs: gymnasium conformance, determinism, outputs pinned, images, pushing, goals (reachable,
+in view), the hand box, the arm."""
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 
 import gymnasium as gym
@@ -79,6 +80,48 @@ def test_seeded_rollouts_identical(env_id):
     (frames_a, states_a), (frames_b, states_b) = rollout(), rollout()
     np.testing.assert_array_equal(frames_a, frames_b)
     np.testing.assert_array_equal(states_a, states_b)
+
+
+# Digests of seeded rollouts (frames; rewards and infos) computed with main's code at 0a7804a, before issue 22's
+# speed-ups, which had to leave every output as it was, bit for bit (experiments were running on the envs). The
+# images, and the last bits of the arithmetic, depend on the platform: the digests hold where they were made.
+PINNED_PLATFORM = ("llvmpipe (LLVM 15.0.6, 256 bits)", "4.5 (Compatibility Profile) Mesa 22.3.6", "4.1.0", "2.4.6")
+PINNED_ROLLOUTS = {
+    "reach": ("ec6d5da710171ee2", "6dd65e8ba4dd6e3d"),
+    "push": ("89d33c6102d9f5aa", "d34e04dd7e3cb713"),
+    "multipush": ("05a59a4cb9d5b96d", "54723ef424c98dbd"),
+}
+
+
+def _rollout_digests(env: RobotEnv) -> tuple[str, str]:
+    """Two episodes (the second reset unseeded) of actions that hit the box's walls and, biased away from the
+    robot, push pucks."""
+    rng = np.random.default_rng(3)
+    frames, infos = hashlib.sha256(), hashlib.sha256()
+    for episode in range(2):
+        obs, info = env.reset(seed=11 if episode == 0 else None)
+        frames.update(obs.tobytes())
+        frames.update(info["goal_image"].tobytes())
+        for _ in range(40):
+            obs, reward, _, _, info = env.step((rng.uniform(-1.2, 1.2, 3) + (0, 0.4, 0)).astype(np.float32))
+            frames.update(obs.tobytes())
+            infos.update(np.array([reward, info["goal_distance"], info["hand_distance"], info["puck_distance"],
+                                   info["success"], *info["position"], *info["goal_position"],
+                                   *info["puck_positions"].ravel()], dtype=np.float64).tobytes())
+    return frames.hexdigest()[:16], infos.hexdigest()[:16]
+
+
+@pytest.mark.parametrize("task", ["reach", "push", "multipush"])
+def test_outputs_as_pinned(make, task):
+    env = make(task)
+    digests = _rollout_digests(env)
+    from OpenGL import GL  # after a render: env's context is current
+
+    platform = (GL.glGetString(GL.GL_RENDERER).decode(), GL.glGetString(GL.GL_VERSION).decode(), mujoco.__version__,
+                np.__version__)
+    if platform != PINNED_PLATFORM:
+        pytest.skip(f"outputs pinned on {PINNED_PLATFORM}, this is {platform}")
+    assert digests == PINNED_ROLLOUTS[task]
 
 
 def test_images_change_with_hand_and_puck(make):
