@@ -32,6 +32,7 @@ meshes, no shadows, reflections, skybox or multisampling, and a 48x48 offscreen 
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -295,11 +296,10 @@ class RobotEnv(gym.Env):
     # Gymnasium API --------------------------------------------------------------------------------
     def _info(self) -> dict:
         hand, pucks = self.hand_position, self.puck_positions
-        if self.n_pucks:
-            hand_distance = float(np.linalg.norm(hand[:2] - self.goal_hand[:2]))
-        else:
-            hand_distance = float(np.linalg.norm(hand - self.goal_hand))
-        puck_distance = float(np.linalg.norm(pucks - self.goal_pucks, axis=1).sum())
+        # np.linalg.norm's arithmetic (the root of the dot product; of x * x + y * y for each puck), not its dispatch.
+        offset = (hand - self.goal_hand)[: 2 if self.n_pucks else 3]
+        hand_distance = math.sqrt(offset.dot(offset))
+        puck_distance = float(sum(math.sqrt(x * x + y * y) for x, y in (pucks - self.goal_pucks).tolist()))
         distance = hand_distance + puck_distance
         return {
             "goal_distance": distance,
@@ -320,8 +320,10 @@ class RobotEnv(gym.Env):
         return self.render(), info
 
     def step(self, action):
-        delta = np.clip(np.asarray(action, dtype=np.float64).reshape(3), -1.0, 1.0) * ACTION_SCALE
-        self.data.mocap_pos[0] = np.clip(self.data.mocap_pos[0] + delta, self.hand_low, self.hand_high)
+        # np.minimum(np.maximum(...)) is np.clip's arithmetic without its Python-level dispatch.
+        delta = np.minimum(np.maximum(np.asarray(action, dtype=np.float64).reshape(3), -1.0), 1.0) * ACTION_SCALE
+        mocap = self.data.mocap_pos[0]
+        np.minimum(np.maximum(mocap + delta, self.hand_low), self.hand_high, out=mocap)
         mujoco.mj_step(self.model, self.data, nstep=FRAME_SKIP)
         # From its last angles; this also computes the positions (and the image) of the state after the step.
         self.arm.pose(self.data, self.data.qpos[:3])

@@ -17,6 +17,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from numpy.linalg import _umath_linalg  # np.linalg.solve's kernel: see ArmPoser.pose
 
 from rig.envs import mujoco_gl
 
@@ -96,12 +97,16 @@ class ArmPoser:
         self.model = model
         self.qpos = np.array([model.jnt_qposadr[model.joint(name).id] for name in JOINTS])
         dofs = np.array([model.jnt_dofadr[model.joint(name).id] for name in JOINTS])
-        self.free = self.qpos[np.arange(len(JOINTS)) != HELD]
+        # The chain's hinges are consecutive in qpos: `pose` works on that slice, a view.
+        if not np.array_equal(self.qpos, np.arange(len(JOINTS)) + self.qpos[0]):
+            raise ValueError("the arm's joints must be consecutive in qpos")
+        self._arm = slice(self.qpos[0], self.qpos[0] + len(JOINTS))
         self._free_dofs = dofs[np.arange(len(JOINTS)) != HELD]
         self.body = model.body("gripper").id
-        self._jacp = np.zeros((3, model.nv))
-        self._jacr = np.zeros((3, model.nv))
-        self._jacobian = np.zeros((6, len(self.free)))
+        # A pose runs after every physics step and is a few dozen small MuJoCo and numpy calls: its buffers
+        # are made once and written in place.
+        self._jac = np.zeros((6, model.nv))  # translation rows, then rotation rows
+        self._jacobian = np.zeros((6, len(JOINTS) - 1))
         self._error = np.zeros(6)
         self._quat = np.zeros(4)
         self._delta = np.zeros(4)
@@ -114,22 +119,28 @@ class ArmPoser:
     def pose(self, data: mujoco.MjData, point, from_home: bool = False) -> None:
         """Turn the arm's joints in `data` (from their present angles, or from `home`) until the gripper is
         at `point`; leaves `data`'s kinematics computed for the arm's new angles."""
+        arm = data.qpos[self._arm]
         if from_home:
-            data.qpos[self.qpos] = self.home
-        model, error, jacobian = self.model, self._error, self._jacobian
+            arm[:] = self.home
+        model, error, jac, jacobian = self.model, self._error, self._jac, self._jacobian
+        position, orientation = data.xpos[self.body], data.xquat[self.body]  # views, updated by mj_kinematics
         for _ in range(self.MAX_ITERATIONS):
             mujoco.mj_kinematics(model, data)
-            error[:3] = point - data.xpos[self.body]
-            mujoco.mju_negQuat(self._quat, data.xquat[self.body])
+            np.subtract(point, position, out=error[:3])
+            mujoco.mju_negQuat(self._quat, orientation)
             mujoco.mju_mulQuat(self._delta, GRIPPER_DOWN, self._quat)
             mujoco.mju_quat2Vel(error[3:], self._delta, 1.0)
-            if error @ error < self.TOLERANCE**2:
+            if error.dot(error) < self.TOLERANCE**2:
                 return
             mujoco.mj_comPos(model, data)
-            mujoco.mj_jacBody(model, data, self._jacp, self._jacr, self.body)
-            jacobian[:3] = self._jacp[:, self._free_dofs]
-            jacobian[3:] = self._jacr[:, self._free_dofs]
-            step = np.linalg.solve(jacobian, error)
-            step *= min(1.0, self.MAX_STEP / np.abs(step).max())
-            data.qpos[self.free] += step
+            mujoco.mj_jacBody(model, data, jac[:3], jac[3:], self.body)
+            jac.take(self._free_dofs, axis=1, out=jacobian)
+            # LAPACK's dgesv as np.linalg.solve calls it, without its checks and wrapping (half of this
+            # loop's time): a singular Jacobian gives NaN (and a warning), and the loop runs out.
+            step = _umath_linalg.solve1(jacobian, error, signature="dd->d")
+            largest = np.abs(step).max()
+            if largest > self.MAX_STEP:
+                step *= self.MAX_STEP / largest
+            arm[:HELD] += step[:HELD]
+            arm[HELD + 1 :] += step[HELD:]
         raise RuntimeError(f"the arm cannot put its gripper at {np.round(point, 3).tolist()}")
