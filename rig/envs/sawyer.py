@@ -101,13 +101,17 @@ class ArmPoser:
         if not np.array_equal(self.qpos, np.arange(len(JOINTS)) + self.qpos[0]):
             raise ValueError("the arm's joints must be consecutive in qpos")
         self._arm = slice(self.qpos[0], self.qpos[0] + len(JOINTS))
-        self._free_dofs = dofs[np.arange(len(JOINTS)) != HELD]
+        self._free = np.flatnonzero(np.arange(len(JOINTS)) != HELD)
+        self._free_dofs = dofs[self._free]
         self.body = model.body("gripper").id
         # A pose runs after every physics step and is a few dozen small MuJoCo and numpy calls: its buffers
         # are made once and written in place.
         self._jac = np.zeros((6, model.nv))  # translation rows, then rotation rows
+        self._jacp, self._jacr = self._jac[:3], self._jac[3:]
         self._jacobian = np.zeros((6, len(JOINTS) - 1))
-        self._error = np.zeros(6)
+        self._error = np.zeros(6)  # position, then orientation
+        self._error_position, self._error_rotation = self._error[:3], self._error[3:]
+        self._step = np.zeros(len(JOINTS))  # the held joint's entry stays 0
         self._quat = np.zeros(4)
         self._delta = np.zeros(4)
         scratch = mujoco.MjData(model)
@@ -122,25 +126,24 @@ class ArmPoser:
         arm = data.qpos[self._arm]
         if from_home:
             arm[:] = self.home
-        model, error, jac, jacobian = self.model, self._error, self._jac, self._jacobian
+        model, error, jacobian, step = self.model, self._error, self._jacobian, self._step
         position, orientation = data.xpos[self.body], data.xquat[self.body]  # views, updated by mj_kinematics
         for _ in range(self.MAX_ITERATIONS):
             mujoco.mj_kinematics(model, data)
-            np.subtract(point, position, out=error[:3])
+            np.subtract(point, position, out=self._error_position)
             mujoco.mju_negQuat(self._quat, orientation)
             mujoco.mju_mulQuat(self._delta, GRIPPER_DOWN, self._quat)
-            mujoco.mju_quat2Vel(error[3:], self._delta, 1.0)
+            mujoco.mju_quat2Vel(self._error_rotation, self._delta, 1.0)
             if error.dot(error) < self.TOLERANCE**2:
                 return
             mujoco.mj_comPos(model, data)
-            mujoco.mj_jacBody(model, data, jac[:3], jac[3:], self.body)
-            jac.take(self._free_dofs, axis=1, out=jacobian)
+            mujoco.mj_jacBody(model, data, self._jacp, self._jacr, self.body)
+            self._jac.take(self._free_dofs, axis=1, out=jacobian)
             # LAPACK's dgesv as np.linalg.solve calls it, without its checks and wrapping (half of this
             # loop's time): a singular Jacobian gives NaN (and a warning), and the loop runs out.
-            step = _umath_linalg.solve1(jacobian, error, signature="dd->d")
+            step[self._free] = _umath_linalg.solve1(jacobian, error, signature="dd->d")
             largest = np.abs(step).max()
             if largest > self.MAX_STEP:
                 step *= self.MAX_STEP / largest
-            arm[:HELD] += step[:HELD]
-            arm[HELD + 1 :] += step[HELD:]
+            arm += step
         raise RuntimeError(f"the arm cannot put its gripper at {np.round(point, 3).tolist()}")
