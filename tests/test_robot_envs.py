@@ -360,3 +360,11 @@ def test_fork_after_rendering(make):
         child.join(timeout=5)
         if child.is_alive():
             child.kill()
+
+
+def test_the_arms_solver_is_numpys_solve():
+    from rig.envs.sawyer import _solve
+
+    rng = np.random.default_rng(0)
+    a, b = rng.standard_normal((6, 6)), rng.standard_normal(6)
+    assert np.array_equal(_solve(a, b), np.linalg.solve(a, b))

@@ -17,9 +17,16 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from numpy.linalg import _umath_linalg  # np.linalg.solve's kernel: see ArmPoser.pose
 
 from rig.envs import mujoco_gl
+
+try:  # np.linalg.solve's LAPACK kernel without its checks and wrapping, half of a pose's time: a private numpy API
+    from numpy.linalg._umath_linalg import solve1 as _lapack_solve
+
+    def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return _lapack_solve(a, b, signature="dd->d")
+except ImportError:  # a numpy without it: the public call, the same numbers
+    _solve = np.linalg.solve
 
 mujoco_gl.select()  # must precede the first `import mujoco`
 
@@ -139,9 +146,8 @@ class ArmPoser:
             mujoco.mj_comPos(model, data)
             mujoco.mj_jacBody(model, data, self._jacp, self._jacr, self.body)
             self._jac.take(self._free_dofs, axis=1, out=jacobian)
-            # LAPACK's dgesv as np.linalg.solve calls it, without its checks and wrapping (half of this
-            # loop's time): a singular Jacobian gives NaN (and a warning), and the loop runs out.
-            step[self._free] = _umath_linalg.solve1(jacobian, error, signature="dd->d")
+            # Through the kernel a singular Jacobian gives NaN (and a warning), and the loop runs out.
+            step[self._free] = _solve(jacobian, error)
             largest = np.abs(step).max()
             if largest > self.MAX_STEP:
                 step *= self.MAX_STEP / largest
