@@ -22,11 +22,12 @@ from harness.definition import LIMITED_BASELINES, count_scale
 from harness.args import OneLineParser, fail
 from harness.storage import STORAGE_VAR, STUDIES_DIR, check_writable
 from reports.catalog import Catalog, open_catalog
-from reports.claims import ClaimsTable, gather_claims
+from reports.claims import ALPHA, ClaimsTable, gather_claims
 from reports.draw import draw_bands, draw_coverage, draw_history, draw_importances, draw_pareto, draw_schedules
-from reports.gather import (BandFigure, CoverageFigure, MissingData, ParetoFigure, SelectedTable, Source, TotalsTable,
-                            coverage_envs, gather_comparison, gather_counts, gather_coverage, gather_curriculum,
-                            gather_elbo_classes, gather_elbo_robot, gather_pareto, gather_schedules, gather_selected,
+from reports.gather import (AT_BOUND, BandFigure, CoverageFigure, MissingData, ParetoFigure, RegimeComparison,
+                            RegimeTable, SelectedTable, Source, TotalsTable, coverage_envs, gather_comparison,
+                            gather_counts, gather_coverage, gather_curriculum, gather_elbo_classes, gather_elbo_regime,
+                            gather_elbo_robot, gather_pareto, gather_regime, gather_schedules, gather_selected,
                             gather_totals, gather_tpe_studies, stage_ends)
 from reports.style import label
 from rig.config import PROFILES
@@ -140,16 +141,19 @@ def _stat(stat, digits: int = 0) -> str:
 
 
 def totals_markdown(table: TotalsTable) -> str:
-    lines = ["Mean ± std over each method's confirmation runs of the totals the harness recorded per run.", "",
+    lines = [f"Mean ± std over each method's confirmation runs of the totals the harness recorded per run, in the "
+             f"profile's units ({table.source.profile}: the paper's counts × {count_scale(table.source.profile):.3g}). "
+             f"N_b is the buffer's capacity, the paper's 'stored transitions'; peak and mean buffer are its occupancy.",
+             "",
              _provenance(table.source, [f"{env} — " + "; ".join(f"{label(r.method)} ({r.runs})" for r in table.rows
                                                                if r.env == env)
                                         for env in dict.fromkeys(r.env for r in table.rows)]), "",
-             "| env | method | runs | env steps | gradient updates | peak buffer (transitions) "
+             "| env | method | runs | env steps | gradient updates | N_b (mean over epochs) | peak buffer (transitions) "
              "| mean buffer (transitions) | CPU s | objective (image distance) |",
-             "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+             "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     lines += [f"| {r.env} | {label(r.method)} | {r.runs} | {_stat(r.env_steps)} | {_stat(r.grad_updates)} | "
-              f"{_stat(r.peak_buffer)} | {_stat(r.mean_buffer)} | {_stat(r.cpu_s, 1)} | {_stat(r.objective, 3)} |"
-              for r in table.rows]
+              f"{_stat(r.capacity)} | {_stat(r.peak_buffer)} | {_stat(r.mean_buffer)} | {_stat(r.cpu_s, 1)} | "
+              f"{_stat(r.objective, 3)} |" for r in table.rows]
     claims = []
     for env in dict.fromkeys(r.env for r in table.rows):
         rows = {r.method: r for r in table.rows if r.env == env}
@@ -157,7 +161,7 @@ def totals_markdown(table: TotalsTable) -> str:
         if auto and fixed:
             ratios = [f"{getattr(auto, key).mean / getattr(fixed, key).mean:.2f}× the {what}"
                       for key, what in (("env_steps", "env steps"), ("grad_updates", "gradient updates"),
-                                        ("mean_buffer", "mean stored transitions"))
+                                        ("capacity", "N_b (buffer capacity)"))
                       if getattr(fixed, key).mean > 0]
             claims.append(f"- {env}: auto-tuning used {', '.join(ratios)} of Optuna's best fixed counts "
                           f"(the paper: fewer of each).")
@@ -167,20 +171,87 @@ def totals_markdown(table: TotalsTable) -> str:
 
 
 def claims_markdown(table: ClaimsTable) -> str:
-    lines = [f"Each claim of the paper against this profile's runs ({table.profile}); ✓ / ✗ mark the cases where the "
-             f"claim's rule holds / fails. A claim that does not reproduce is a finding about the method at this "
-             f"scale, reported as measured.", "",
+    lines = [f"Each claim of the paper against this profile's runs ({table.profile}). Each case is a test that tells "
+             f"an effect from the seeds' noise: ✓ the claim holds, ✗ it is refuted, ? neither is shown at p < "
+             f"{ALPHA:g} (p Holm-adjusted over the claim's cases; 'SE': standard error over the seeds). A claim "
+             f"that does not reproduce is a finding about the method at this scale, reported as measured.", "",
              "| claim | the paper | our numbers | verdict |", "| --- | --- | --- | --- |"]
     for c in table.claims:
         numbers = "<br>".join(c.evidence) or "–"
         verdict = f"**{c.verdict}**" + (" on the data so far" if c.missing and c.evidence else "") + "." + \
-            (f" Why: {c.reason}." if c.reason else "") + f" Rule: {c.rule}." + (f" Missing: {c.missing}" if c.missing else "")
+            (f" Why: {c.reason}." if c.reason else "") + (f" **{c.bounds}.**" if c.bounds else "") + \
+            f" Rule: {c.rule}. Units: {c.units}." + (f" Missing: {c.missing}" if c.missing else "")
         lines.append(f"| {c.id} | {c.paper} | {numbers} | {verdict} |")
     return "\n".join(lines)
 
 
 def claims_section(catalog: Catalog, profile: str, out: Path) -> list[Section]:
     return [Section("The paper's claims", claims_markdown(gather_claims(catalog, profile)))]
+
+
+def _l(value: float | None) -> str:
+    return "–" if value is None else f"{value:,.0f}"
+
+
+def regime_markdown(table: RegimeTable) -> str:
+    profile = table.source.profile
+    lines = [f"Per env and auto-tuned method: the share of the epochs after each run's first (whose counts are the "
+             f"configured defaults) in which the rule's N_e sat at n_min or n_max of the run's config; and L after "
+             f"pretraining (the VAE's held-out −β-ELBO), over the runs at this profile beside the paper profile's "
+             f"(experiments.elbo_regime's run of the env at the paper's ξ; – where not measured). Runs at a bound in "
+             f"more than {AT_BOUND:.0%} of their epochs compare the bounds, not the method.", "",
+             _provenance(table.source, []), "",
+             f"| env | method | study | runs | epochs counted | N_e at n_min | N_e at n_max | at a bound "
+             f"| L after pretraining ({profile}) | L after pretraining (paper) |",
+             "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for r in table.rows:
+        b = r.bounds
+        share = f"{b.share:.0%}" + (" (the bounds, not the method)" if b.share > AT_BOUND else "")
+        pretrain = "–" if r.pretrain is None else _stat(r.pretrain)
+        lines.append(f"| {r.env} | {label(r.method)} | `{r.study}` | {r.runs} | {b.epochs} | {b.floor / b.epochs:.0%} "
+                     f"| {b.cap / b.epochs:.0%} | {share} | {pretrain} | {_l(r.paper_pretrain)} |")
+    return "\n".join(lines)
+
+
+def regime_section(catalog: Catalog, profile: str, out: Path) -> list[Section]:
+    title = "The auto-tuner's regime: N_e at its bounds (beyond the paper)"
+    try:
+        return [Section(title, regime_markdown(gather_regime(catalog, profile)))]
+    except MissingData as error:
+        return [_missing(title, "no paper figure: whether the auto-tuner ran inside its clips", error)]
+
+
+def elbo_regime_markdown(data: RegimeComparison) -> str:
+    profile = data.profile
+    lines = [f"experiments.elbo_regime: one autotune run per env at the paper's ξ, at the paper profile and at "
+             f"{profile}. L = −β-ELBO of the VAE on held-out images (reference units). A paper epoch i is the "
+             f"fraction (i + 1) / its planned epochs of the run; {profile}'s L there is interpolated linearly "
+             f"between its own points (0: after pretraining; (j + 1) / its planned epochs after its epoch j). "
+             f"Ratio: {profile} / paper.", "", _provenance(data.source, []), "",
+             f"| env | stage | L paper | L {profile} | ratio |", "| --- | --- | ---: | ---: | ---: |"]
+    for env in data.envs:
+        lines += [f"| {env.env} | {s.name} | {s.paper:,.0f} | {_l(s.own)} | "
+                  f"{'–' if s.own is None else f'{s.own / s.paper:.2f}'} |" for s in env.stages]
+        if not env.stages:
+            lines.append(f"| {env.env} | after pretraining | {_l(env.paper and env.paper.pretrain)} "
+                         f"| {_l(env.own and env.own.pretrain)} | – |")
+    lines += ["",
+              "| env | profile | ξ | seed | epochs stored / planned | N_e at a clip | CPU-s | peak memory (MB) | CPU |",
+              "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | --- |"]
+    for env in data.envs:
+        for run in dict.fromkeys(r for r in (env.paper, env.own) if r is not None):
+            lines.append(f"| {env.env} | {run.profile} | {run.xi:.3f} | {run.seed} | {len(run.epochs)} / "
+                         f"{run.planned_epochs} | {run.bounds.share:.0%} | {run.cpu_s:,.0f} | {run.peak_rss_mb:,.0f} "
+                         f"| {run.cpu} |")
+    return "\n".join(lines)
+
+
+def elbo_regime_section(catalog: Catalog, profile: str, out: Path) -> list[Section]:
+    title = f"The auto-tuner's regime: L at {profile} against the paper profile's (beyond the paper)"
+    try:
+        return [Section(title, elbo_regime_markdown(gather_elbo_regime(catalog, profile)))]
+    except MissingData as error:
+        return [_missing(title, "no paper figure: whether this profile's L is the paper profile's", error)]
 
 
 def selected_markdown(table: SelectedTable) -> str:
@@ -364,10 +435,11 @@ def pareto_section(catalog: Catalog, profile: str, out: Path) -> list[Section]:
 
 
 SECTIONS: tuple[Callable[[Catalog, str, Path], list[Section]], ...] = (
-    claims_section, elbo_sections, comparison_section, counts_section, selected_section, coverage_sections,
-    curriculum_sections, optuna_sections, pareto_section, schedule_section,
+    claims_section, regime_section, elbo_regime_section, elbo_sections, comparison_section, counts_section,
+    selected_section, coverage_sections, curriculum_sections, optuna_sections, pareto_section, schedule_section,
 )
-"""the claims first, then the paper's order: E1, E2, E3, E4, then Optuna's plots and what goes beyond the paper"""
+"""the claims first, with the regime their verdicts depend on, then the paper's order: E1, E2, E3, E4, then
+Optuna's plots and what goes beyond the paper"""
 
 
 def build(dbs: list[str], profile: str, out: Path, urls: list[str] = ()) -> list[Section]:
@@ -394,7 +466,8 @@ def _header(catalog: Catalog, given: bool, profile: str) -> str:
     stamp = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     lines = ["# rig-autotune: report", "",
              f"Written by `python -m reports` (`make report`) on {stamp}, at profile **{profile}**, from the "
-             f"study DBs below and nothing else. Curves are the mean ± one standard deviation over runs (ddof 0); "
+             f"study DBs below and nothing else. Curves and tables are the mean ± one standard deviation over runs "
+             f"(ddof 1); "
              f"epochs count from 0; N_e, N_b, N_θ in figures are the profile's (× {count_scale(profile):.3g} of the "
              f"paper's), in tables of Optuna's choices the paper's.", ""]
     if not given:

@@ -22,6 +22,10 @@ from experiments.elbo_diversity import STUDY_ATTR as ELBO_ATTR
 from harness.plan import PLAN_ATTR
 from harness.storage import ARTIFACTS_ATTR, resolve, shown_url
 
+REGIME_ATTR = "elbo_regime"
+"""the study attribute of experiments.elbo_regime's studies ({"profile": ...}): one autotune run per env at
+the paper's xi, whose L the report sets beside the paper profile's"""
+
 
 @dataclass(frozen=True)
 class StudyRef:
@@ -49,6 +53,12 @@ class StudyRef:
         return self.user_attrs.get(ELBO_ATTR)
 
     @property
+    def regime(self) -> Mapping | None:
+        """The settings of an elbo-regime study, else None. Its profile is not the report's: a report at any
+        profile reads the paper profile's runs beside its own."""
+        return self.user_attrs.get(REGIME_ATTR)
+
+    @property
     def profile(self) -> str | None:
         for attrs in (self.plan, self.elbo):
             if attrs is not None:
@@ -73,6 +83,8 @@ class Run:
     cost: Mapping
     """the harness's totals (empty for E1)"""
     trajectories_artifact: str | None
+    attrs: Mapping = field(default_factory=dict, repr=False)
+    """every user attribute of the trial (config, pretrain, ...; the fields above are read from it)"""
 
     @property
     def value(self) -> float:
@@ -132,7 +144,7 @@ def complete_runs(ref: StudyRef) -> tuple[Run, ...]:
     return tuple(Run(study=ref.name, number=t.number, values=tuple(t.values), params=t.params,
                      method=t.user_attrs.get("method"), seed=t.user_attrs.get("seed"),
                      series=t.user_attrs.get("series", {}), cost=t.user_attrs.get("cost", {}),
-                     trajectories_artifact=t.user_attrs.get("trajectories_artifact"))
+                     trajectories_artifact=t.user_attrs.get("trajectories_artifact"), attrs=t.user_attrs)
                  for t in trials)
 
 

@@ -1,15 +1,15 @@
 """The gatherers: pure functions from the study DBs (a Catalog) to one figure's or table's data.
 
 Each returns a frozen dataclass that `reports.draw` turns into a figure (or `reports.build` into a
-Markdown table), or raises MissingData saying what is missing and which command makes it. Curves are
-the mean and the standard deviation (over runs, ddof 0) per epoch; epochs are counted from 0 as the
-trainer stores them.
+Markdown table), or raises MissingData saying what is missing and which command makes it. Curves and
+tables are the mean and the sample standard deviation (over runs, ddof 1), each with the per-run values
+behind it (reports.claims tests them); epochs are counted from 0 as the trainer stores them.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -56,6 +56,10 @@ class Band:
     mean: tuple[float, ...]
     std: tuple[float, ...]
     runs: int
+    values: tuple[tuple[float, ...], ...] = ()
+    """each run's curve, in the order of `seeds`"""
+    seeds: tuple[int | None, ...] = ()
+    """each run's seed"""
 
 
 @dataclass(frozen=True)
@@ -130,6 +134,9 @@ class ScheduleFigure:
 class Stat:
     mean: float
     std: float
+    """ddof 1"""
+    values: tuple[float, ...] = ()
+    """the runs' values behind the mean, in the order of their row's runs"""
 
 
 @dataclass(frozen=True)
@@ -139,13 +146,17 @@ class TotalsRow:
     runs: int
     env_steps: Stat
     grad_updates: Stat
+    capacity: Stat
+    """N_b, the replay buffer's capacity (the paper's 'stored transitions'), mean over epochs"""
     peak_buffer: Stat
-    """peak replay-buffer transitions"""
+    """peak replay-buffer transitions (its occupancy, which follows from the env steps)"""
     mean_buffer: Stat
     """mean replay-buffer transitions over epochs"""
     cpu_s: Stat
     objective: Stat
     """the trial value: mean eval image distance over the last epochs"""
+    seeds: tuple[int | None, ...] = ()
+    """each run's seed, in the order of every Stat's values"""
 
 
 @dataclass(frozen=True)
@@ -235,13 +246,19 @@ class ParetoFigure:
 
 # --- helpers ---------------------------------------------------------------------------------------
 
+def _sample_std(values: np.ndarray) -> np.ndarray:
+    """The std over runs (axis 0), ddof 1; nan for a single run, which has no spread to estimate."""
+    return values.std(axis=0, ddof=1) if len(values) > 1 else np.full(values.shape[1:], np.nan)
+
+
 def band(key: str, runs: list[Run], quantity: str) -> Band:
     """Mean and std of `quantity` over `runs`, epoch by epoch, over the epochs every run has."""
     values = [r.series[quantity] for r in runs]
     length = min(len(v) for v in values)
     stack = np.asarray([v[:length] for v in values], dtype=float)
     return Band(key, tuple(int(e) for e in runs[0].series["epoch"][:length]), tuple(stack.mean(axis=0).tolist()),
-                tuple(stack.std(axis=0).tolist()), len(runs))
+                tuple(_sample_std(stack).tolist()), len(runs), tuple(map(tuple, stack.tolist())),
+                tuple(r.seed for r in runs))
 
 
 def by_method(runs: tuple[Run, ...]) -> dict[str, list[Run]]:
@@ -344,19 +361,20 @@ def gather_counts(catalog: Catalog, profile: str) -> BandFigure:
 
 def _stat(values) -> Stat:
     values = np.asarray(values, dtype=float)
-    return Stat(float(values.mean()), float(values.std()))
+    return Stat(float(values.mean()), float(_sample_std(values)), tuple(values.tolist()))
 
 
 def gather_totals(catalog: Catalog, profile: str) -> TotalsTable:
-    """The totals of every confirmation method: env steps, gradient updates, stored transitions, CPU."""
-    found, notes = _confirm_runs(catalog, profile, ())
+    """The totals of every confirmation method: env steps, gradient updates, buffer capacity and occupancy, CPU."""
+    found, notes = _confirm_runs(catalog, profile, ("n_b",))
     rows = []
     for env, (_, runs) in found.items():
         for method, group in by_method(tuple(r for r in runs if r.cost)).items():
             cost = lambda key: _stat([r.cost[key] for r in group])  # noqa: E731
             rows.append(TotalsRow(env, method, len(group), cost("env_steps"), cost("grad_updates"),
+                                  _stat([np.mean(r.series["n_b"]) for r in group]),
                                   cost("peak_buffer_transitions"), cost("mean_buffer_transitions"), cost("cpu_s"),
-                                  _stat([r.value for r in group])))
+                                  _stat([r.value for r in group]), tuple(r.seed for r in group)))
     if not rows:
         raise MissingData("the confirmation runs carry no cost totals")
     return TotalsTable(tuple(rows), _source(profile, _found_refs(found), notes))
@@ -632,3 +650,185 @@ def gather_elbo_robot(catalog: Catalog, profile: str) -> BandFigure:
     return BandFigure(f"reach goal images: {attrs['images']} per condition (90/10 split), β={attrs['beta']:g}, "
                       f"z={attrs['latent_dim']}", tuple(panels), ncols=len(panels),
                       source=_source(profile, refs, notes), xlabel="VAE epoch")
+
+
+# --- the auto-tuner's regime: N_e at its bounds, L against the paper profile's -----------------------
+
+AT_BOUND = 0.5
+"""auto-tuned runs with N_e at a bound in more than this share of their epochs: a comparison with them
+compares the bounds (n_min, n_max), not the method"""
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """How often a run's N_e sat at the rule's clips, its first epoch left out (its counts are the
+    configured defaults, not the rule's)."""
+
+    floor: int
+    """epochs with N_e at n_min"""
+    cap: int
+    """epochs with N_e at n_max"""
+    epochs: int
+    """the epochs counted"""
+
+    @classmethod
+    def of(cls, n_e: Sequence[int], config: Mapping) -> Bounds:
+        tuned = list(n_e)[1:]
+        return cls(sum(n == config["n_min"] for n in tuned), sum(n == config["n_max"] for n in tuned), len(tuned))
+
+    def __add__(self, other: Bounds) -> Bounds:
+        return Bounds(self.floor + other.floor, self.cap + other.cap, self.epochs + other.epochs)
+
+    @property
+    def share(self) -> float:
+        """the share of the epochs counted at either bound"""
+        return (self.floor + self.cap) / self.epochs if self.epochs else float("nan")
+
+
+@dataclass(frozen=True)
+class RegimeRun:
+    """experiments.elbo_regime's autotune run of one env at one profile, at the paper's ξ."""
+
+    env: str
+    profile: str
+    study: str
+    xi: float
+    seed: int
+    planned_epochs: int
+    """the profile's epochs: epoch j ends the fraction (j + 1) / planned_epochs of the run"""
+    pretrain: float
+    """L after pretraining"""
+    epochs: tuple[int, ...]
+    neg_elbo: tuple[float, ...]
+    """L after each epoch stored"""
+    bounds: Bounds
+    cpu_s: float
+    peak_rss_mb: float
+    cpu: str
+    """the CPU's name"""
+
+    def l_at(self, fraction: float) -> float | None:
+        """L at `fraction` of the run, linear between its points (0: after pretraining, (j + 1) / planned_epochs:
+        after epoch j); None past the epochs stored."""
+        xs = [0.0, *((e + 1) / self.planned_epochs for e in self.epochs)]
+        return float(np.interp(fraction, xs, [self.pretrain, *self.neg_elbo])) if fraction <= xs[-1] + 1e-9 else None
+
+
+def regime_runs(catalog: Catalog, profile: str) -> dict[str, RegimeRun]:
+    """The elbo-regime runs at `profile` by env, each env's longest (most epochs stored)."""
+    found: dict[str, RegimeRun] = {}
+    for ref in catalog.select(lambda s: s.regime is not None and s.regime.get("profile") == profile):
+        for run in complete_runs(ref):
+            a, series = run.attrs, run.series
+            if found.get(a["env"]) and len(found[a["env"]].epochs) >= len(series["epoch"]):
+                continue
+            found[a["env"]] = RegimeRun(a["env"], profile, ref.name, a["xi"], a["seed"], a["planned_epochs"],
+                                        a["pretrain"]["neg_elbo"], tuple(series["epoch"]), tuple(series["neg_elbo"]),
+                                        Bounds.of(series["n_e"], a["config"]), a["cost"]["cpu_s"],
+                                        a["cost"]["peak_rss_mb"], a.get("cpu", "unknown"))
+    return {env: found[env] for env in _env_order(found)}
+
+
+@dataclass(frozen=True)
+class RegimeRow:
+    """One auto-tuned method's runs of one env or curriculum: how often the rule's N_e sat at a bound."""
+
+    env: str
+    method: str
+    study: str
+    runs: int
+    bounds: Bounds
+    """summed over the runs"""
+    pretrain: Stat | None
+    """L after pretraining (the trials' `pretrain` attribute), None where the runs lack it"""
+    paper_pretrain: float | None
+    """L after pretraining of the paper profile's elbo-regime run of the env, None without one"""
+
+
+@dataclass(frozen=True)
+class RegimeTable:
+    rows: tuple[RegimeRow, ...]
+    source: Source
+
+
+def gather_regime(catalog: Catalog, profile: str) -> RegimeTable:
+    """Per env and auto-tuned method (the confirmation's best or given ξ, the TPE studies over ξ, the
+    curricula's ξ runs): the share of epochs whose N_e sat at a bound, and L after pretraining beside the
+    paper profile's."""
+    paper = regime_runs(catalog, "paper")
+    groups: list[tuple[str, str, StudyRef, tuple[Run, ...]]] = []
+    for curricula in (False, True):
+        for env, refs in harness_studies(catalog, profile, "confirm", curricula).items():
+            tuned = tuple(r for r in complete_runs(refs[0]) if r.attrs.get("mode") == "autotune")
+            groups += [(env, method, refs[0], tuple(runs)) for method, runs in by_method(tuned).items()]
+    for multi in (False, True):
+        for env, refs in harness_studies(catalog, profile, "tpe", False, multi).items():
+            groups += [(env, TPE_METHODS["autotune"], ref, complete_runs(ref)) for ref in refs
+                       if ref.plan["mode"] == "autotune"]
+    order = {env: i for i, env in enumerate(dict.fromkeys(env for env, *_ in groups))}
+    rows, refs = [], []
+    for env, method, ref, runs in sorted(groups, key=lambda g: order[g[0]]):  # stable: confirmation first
+        runs = tuple(r for r in _with_series(runs, ("n_e",)) if "config" in r.attrs)
+        if not runs:
+            continue
+        refs.append(ref)
+        pretrained = [r.attrs["pretrain"]["neg_elbo"] for r in runs if "pretrain" in r.attrs]
+        rows.append(RegimeRow(env, method, ref.name, len(runs),
+                              sum((Bounds.of(r.series["n_e"], r.attrs["config"]) for r in runs), Bounds(0, 0, 0)),
+                              _stat(pretrained) if pretrained else None,
+                              paper[env].pretrain if env in paper else None))
+    if not rows:
+        raise MissingData(f"no auto-tuned run at profile {profile} (a confirmation study's, or a TPE study's over "
+                          f"ξ); run `rig-autotune study --env ENV --profile {profile}`")
+    return RegimeTable(tuple(rows), _source(profile, list(dict.fromkeys(refs))))
+
+
+@dataclass(frozen=True)
+class RegimeStage:
+    """One point of the paper profile's run, and the profile's L at the same fraction of its own run."""
+
+    name: str
+    fraction: float
+    paper: float
+    own: float | None
+    """None past the epochs the profile's run has stored"""
+
+
+@dataclass(frozen=True)
+class RegimeEnv:
+    env: str
+    paper: RegimeRun | None
+    own: RegimeRun | None
+    """the report profile's run"""
+    stages: tuple[RegimeStage, ...]
+    """after pretraining and after each stored paper epoch; () unless both runs are there"""
+
+
+@dataclass(frozen=True)
+class RegimeComparison:
+    profile: str
+    envs: tuple[RegimeEnv, ...]
+    source: Source
+
+
+def gather_elbo_regime(catalog: Catalog, profile: str) -> RegimeComparison:
+    """experiments.elbo_regime's runs: per env, L after pretraining and over the run at `profile` against the
+    paper profile's at the same fraction of the run, and the runs' clipped epochs and costs."""
+    paper, own = regime_runs(catalog, "paper"), regime_runs(catalog, profile)
+    if not paper and not own:
+        raise MissingData(f"no elbo-regime study (`elbo-regime-paper`, `elbo-regime-{profile}`) in the DBs; run "
+                          f"`python -m experiments.elbo_regime --profile paper` and `--profile {profile}`")
+    envs = []
+    for env in _env_order(set(paper) | set(own)):
+        p, o = paper.get(env), own.get(env)
+        stages = () if p is None or o is None else tuple(
+            RegimeStage(name, fraction, value, o.l_at(fraction))
+            for name, fraction, value in [("after pretraining", 0.0, p.pretrain)] + [
+                (f"paper epoch {e} ({(e + 1) / p.planned_epochs:.0%})", (e + 1) / p.planned_epochs, l)
+                for e, l in zip(p.epochs, p.neg_elbo)])
+        envs.append(RegimeEnv(env, p, o, stages))
+    refs = {run.study for runs in (paper, own) for run in runs.values()}
+    notes = [f"no run at profile {name} of {', '.join(e.env for e in envs if getattr(e, attr) is None)}"
+             for name, attr in (("paper", "paper"), (profile, "own")) if any(getattr(e, attr) is None for e in envs)]
+    return RegimeComparison(profile, tuple(envs), _source(profile, [r for r in catalog.studies if r.name in refs],
+                                                          notes))
