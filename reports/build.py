@@ -193,6 +193,10 @@ def _l(value: float | None) -> str:
     return "–" if value is None else f"{value:,.0f}"
 
 
+def _share(count: int, epochs: int) -> str:
+    return f"{count / epochs:.0%}" if epochs else "–"
+
+
 def regime_markdown(table: RegimeTable) -> str:
     profile = table.source.profile
     lines = [f"Per env and auto-tuned method: the share of the epochs after each run's first (whose counts are the "
@@ -206,10 +210,11 @@ def regime_markdown(table: RegimeTable) -> str:
              "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for r in table.rows:
         b = r.bounds
-        share = f"{b.share:.0%}" + (" (the bounds, not the method)" if b.share > AT_BOUND else "")
+        share = _share(b.floor + b.cap, b.epochs) + (" (the bounds, not the method)" if b.share > AT_BOUND else "")
         pretrain = "–" if r.pretrain is None else _stat(r.pretrain)
-        lines.append(f"| {r.env} | {label(r.method)} | `{r.study}` | {r.runs} | {b.epochs} | {b.floor / b.epochs:.0%} "
-                     f"| {b.cap / b.epochs:.0%} | {share} | {pretrain} | {_l(r.paper_pretrain)} |")
+        lines.append(f"| {r.env} | {label(r.method)} | `{r.study}` | {r.runs} | {b.epochs} | "
+                     f"{_share(b.floor, b.epochs)} | {_share(b.cap, b.epochs)} | {share} | {pretrain} | "
+                     f"{_l(r.paper_pretrain)} |")
     return "\n".join(lines)
 
 
@@ -229,19 +234,17 @@ def elbo_regime_markdown(data: RegimeComparison) -> str:
              f"between its own points (0: after pretraining; (j + 1) / its planned epochs after its epoch j). "
              f"Ratio: {profile} / paper.", "", _provenance(data.source, []), "",
              f"| env | stage | L paper | L {profile} | ratio |", "| --- | --- | ---: | ---: | ---: |"]
-    for env in data.envs:
-        lines += [f"| {env.env} | {s.name} | {s.paper:,.0f} | {_l(s.own)} | "
-                  f"{'–' if s.own is None else f'{s.own / s.paper:.2f}'} |" for s in env.stages]
-        if not env.stages:
-            lines.append(f"| {env.env} | after pretraining | {_l(env.paper and env.paper.pretrain)} "
-                         f"| {_l(env.own and env.own.pretrain)} | – |")
+    lines += [f"| {env.env} | {s.name} | {_l(s.paper)} | {_l(s.own)} | "
+              f"{'–' if s.own is None or s.paper is None else f'{s.own / s.paper:.2f}'} |"
+              for env in data.envs for s in env.stages]
     lines += ["",
               "| env | profile | ξ | seed | epochs stored / planned | N_e at a clip | CPU-s | peak memory (MB) | CPU |",
               "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | --- |"]
     for env in data.envs:
         for run in dict.fromkeys(r for r in (env.paper, env.own) if r is not None):
             lines.append(f"| {env.env} | {run.profile} | {run.xi:.3f} | {run.seed} | {len(run.epochs)} / "
-                         f"{run.planned_epochs} | {run.bounds.share:.0%} | {run.cpu_s:,.0f} | {run.peak_rss_mb:,.0f} "
+                         f"{run.planned_epochs} | {_share(run.bounds.floor + run.bounds.cap, run.bounds.epochs)} | "
+                         f"{run.cpu_s:,.0f} | {run.peak_rss_mb:,.0f} "
                          f"| {run.cpu} |")
     return "\n".join(lines)
 

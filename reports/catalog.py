@@ -19,12 +19,9 @@ from optuna.storages import RDBStorage
 from optuna.trial import TrialState
 
 from experiments.elbo_diversity import STUDY_ATTR as ELBO_ATTR
+from experiments.elbo_regime import STUDY_ATTR as REGIME_ATTR
 from harness.plan import PLAN_ATTR
 from harness.storage import ARTIFACTS_ATTR, resolve, shown_url
-
-REGIME_ATTR = "elbo_regime"
-"""the study attribute of experiments.elbo_regime's studies ({"profile": ...}): one autotune run per env at
-the paper's xi, whose L the report sets beside the paper profile's"""
 
 
 @dataclass(frozen=True)

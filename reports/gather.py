@@ -789,9 +789,10 @@ class RegimeStage:
 
     name: str
     fraction: float
-    paper: float
+    paper: float | None
+    """None without a paper-profile run (its one stage is then after pretraining)"""
     own: float | None
-    """None past the epochs the profile's run has stored"""
+    """None without a run at the profile, or past the epochs it has stored"""
 
 
 @dataclass(frozen=True)
@@ -801,7 +802,7 @@ class RegimeEnv:
     own: RegimeRun | None
     """the report profile's run"""
     stages: tuple[RegimeStage, ...]
-    """after pretraining and after each stored paper epoch; () unless both runs are there"""
+    """after pretraining and after each stored paper epoch"""
 
 
 @dataclass(frozen=True)
@@ -821,11 +822,10 @@ def gather_elbo_regime(catalog: Catalog, profile: str) -> RegimeComparison:
     envs = []
     for env in _env_order(set(paper) | set(own)):
         p, o = paper.get(env), own.get(env)
-        stages = () if p is None or o is None else tuple(
-            RegimeStage(name, fraction, value, o.l_at(fraction))
-            for name, fraction, value in [("after pretraining", 0.0, p.pretrain)] + [
-                (f"paper epoch {e} ({(e + 1) / p.planned_epochs:.0%})", (e + 1) / p.planned_epochs, l)
-                for e, l in zip(p.epochs, p.neg_elbo)])
+        points = [("after pretraining", 0.0, p and p.pretrain)] + ([
+            (f"paper epoch {e} ({(e + 1) / p.planned_epochs:.0%})", (e + 1) / p.planned_epochs, l)
+            for e, l in zip(p.epochs, p.neg_elbo)] if p else [])
+        stages = tuple(RegimeStage(name, fraction, value, o and o.l_at(fraction)) for name, fraction, value in points)
         envs.append(RegimeEnv(env, p, o, stages))
     refs = {run.study for runs in (paper, own) for run in runs.values()}
     notes = [f"no run at profile {name} of {', '.join(e.env for e in envs if getattr(e, attr) is None)}"

@@ -298,6 +298,7 @@ def test_regime_counts_the_stored_n_e_at_the_configs_bounds(dbs, catalog):
         assert row.runs == len(stored) and row.bounds.epochs == len(tuned)
         assert row.bounds.cap == sum(n == c["n_max"] for n, c in tuned)
         assert row.bounds.floor == sum(n == c["n_min"] for n, c in tuned)
+        assert row.pretrain.values == tuple(t.user_attrs["pretrain"]["neg_elbo"] for t in stored)
         assert row.paper_pretrain is None  # no elbo-regime study in these DBs
 
 

@@ -14,12 +14,12 @@ import pytest
 from optuna.distributions import CategoricalDistribution
 from optuna.trial import TrialState
 
-from experiments import elbo_diversity as e1
+from experiments import elbo_diversity as e1, elbo_regime
 from harness.definition import LIMITED_BASELINES, load
 from harness.plan import PLAN_ATTR, StudyPlan, study_name
 from reports import gather
 from reports.build import build
-from reports.catalog import REGIME_ATTR, open_catalog
+from reports.catalog import open_catalog
 from reports.claims import INCONCLUSIVE, NOT_REPRODUCED, PARTLY, REPRODUCED, gather_claims
 from rig.config import make_config
 from rig.envs import CURRICULA
@@ -154,8 +154,8 @@ def _regime(storage: str) -> None:
                                "cost": {"cpu_s": 100.0 * planned, "peak_rss_mb": 1400.0}, "cpu": "synthetic CPU"})
 
     for profile in ("paper", PROFILE):
-        study = optuna.create_study(study_name=f"elbo-regime-{profile}", storage=storage)
-        study.set_user_attr(REGIME_ATTR, {"profile": profile})
+        study = optuna.create_study(study_name=elbo_regime.study_name(profile), storage=storage)
+        study.set_user_attr(elbo_regime.STUDY_ATTR, {"profile": profile})
         if profile == "paper":
             run(study, "push", 50, 4000.0, [3000.0, 2500.0], [3000, 2000])
         else:
@@ -266,7 +266,8 @@ def test_the_regime_table_counts_the_epochs_at_a_bound_after_the_first(dbs):
 def test_the_regime_comparison_interpolates_this_profiles_l_at_the_paper_runs_fractions(dbs):
     data = gather.gather_elbo_regime(open_catalog([str(dbs["holds"])]), PROFILE)
     push, nowall = data.envs
-    assert (push.env, nowall.env) == ("push", "nowall") and nowall.paper is None and nowall.stages == ()
+    assert (push.env, nowall.env) == ("push", "nowall") and nowall.paper is None
+    assert nowall.stages == (gather.RegimeStage("after pretraining", 0.0, None, 9000.0),)
     assert len(push.own.epochs) == 3  # the longer of push's two quick runs
     assert [(s.name, s.fraction, s.paper) for s in push.stages] == [
         ("after pretraining", 0.0, 4000.0), ("paper epoch 0 (2%)", 0.02, 3000.0), ("paper epoch 1 (4%)", 0.04, 2500.0)]
