@@ -52,11 +52,16 @@ FALLBACK :=
 elbo-diversity: venv system-deps
 	$(PY) -m experiments.elbo_diversity --dataset '$(DATASET)' --profile '$(PROFILE)' $(if $(FALLBACK),--fallback)
 
-# The paper's figures and tables from the study DBs (DB=..., default studies/*.db; or STORAGE=url) at
-# PROFILE: reports/figures/*.png|pdf and reports/REPORT.md.
-DB :=
+# The paper's figures and tables at PROFILE from the study DBs: DB=... (several, space-separated), else
+# ENV's own DB when ENV= is on the command line (studies/ENV.db, as `make study` wrote it), else every
+# studies/*.db; or STORAGE=url. Into OUT/figures/*.png|pdf and OUT/REPORT.md (default OUT: reports).
+DB  :=
+OUT :=
+GIVEN_ENV  = $(if $(filter command line,$(origin ENV)),$(ENV))
+REPORT_DB  = $(or $(DB),$(if $(STORAGE),,$(if $(GIVEN_ENV),studies/$(GIVEN_ENV).db)))
 report: venv
-	$(PY) -m reports --profile '$(PROFILE)' $(if $(DB),--db $(foreach d,$(DB),'$(d)'))
+	$(PY) -m reports --profile '$(PROFILE)' $(if $(REPORT_DB),--db $(foreach d,$(REPORT_DB),'$(d)')) \
+		$(if $(OUT),--out '$(OUT)')
 
 # Experiment E2, the Optuna studies (harness/, studies/ENV.py): ENV's TPE studies (MODE both, fixed or
 # autotune), TRIALS COMPLETE trials each (default: the definition's 40) shared by WORKERS processes, in
@@ -69,6 +74,8 @@ report: venv
 # steps (or CPU seconds); `make report` draws their Pareto fronts. BF16=1 creates studies whose trials run
 # in bfloat16 (refused on a machine that does not compute it natively). A search over xi first pretrains its
 # VAE and is refused where the clips decide most of xi's range at that L (quick and paper); FORCE=1 runs it anyway.
+# `dashboard` opens DB, else ENV's DB when ENV= is on the command line, else the DB under studies/ written
+# last (the latest study's).
 MODE    := both
 OBJECTIVES :=
 BF16    :=
@@ -96,7 +103,7 @@ confirm: venv system-deps
 		$(if $(OBJECTIVES),--objectives '$(OBJECTIVES)') $(if $(BF16),--bf16) $(WHERE)
 
 dashboard: venv
-	$(VENV)/bin/rig-autotune dashboard --env '$(ENV)' --port '$(PORT)' $(WHERE)
+	$(VENV)/bin/rig-autotune dashboard --port '$(PORT)' $(if $(GIVEN_ENV),--env '$(GIVEN_ENV)') $(WHERE)
 
 # Every experiment of SPEC section 5 at PROFILE into results/PROFILE/, in order, then the report there:
 # E1, E2's TPE studies and confirmation runs on nowall, multiwall, push and multipush (push's also give

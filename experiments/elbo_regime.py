@@ -27,8 +27,8 @@ from pathlib import Path
 import optuna
 from optuna.trial import TrialState
 
+import studies
 from harness.args import OneLineParser, fail, positive
-from harness.definition import load
 from harness.storage import resolve
 from rig.config import PROFILES, make_config
 
@@ -56,7 +56,8 @@ def run(profile: str, env: str, epochs: int, runs: Path, url: str) -> None:
               for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))}
     if (env, epochs) in stored:
         return
-    config = make_config(profile, env=env, mode="autotune", xi=load(env).paper.xi, seed=0, epochs=epochs, threads=1)
+    config = make_config(profile, env=env, mode="autotune", xi=studies.load(env).paper.xi, seed=0, epochs=epochs,
+                         threads=1)
     folder = runs / profile / env
     folder.mkdir(parents=True, exist_ok=True)
     checkpoint, cost_path = folder / "checkpoint.pt", folder / "cost.json"

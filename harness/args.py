@@ -4,12 +4,24 @@ on its command line: bad input is one line on stderr and exit code 2, before any
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 
 
 class OneLineParser(argparse.ArgumentParser):
+    """A parser whose errors are one line under the command's name, `rig-autotune: error: ...`, the prefix
+    of every other error of the command: its subcommands' parsers say which they are in the hint."""
+
+    def __init__(self, *args, command: str | None = None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.command = command or self.prog  # what errors start with: the top-level command's name
+
+    def add_subparsers(self, **kwargs):
+        kwargs.setdefault("parser_class", functools.partial(OneLineParser, command=self.command))
+        return super().add_subparsers(**kwargs)
+
     def error(self, message: str):  # one line, not argparse's usage block
-        fail(f"{message} (see --help)", prog=self.prog)
+        fail(f"{message} (see {self.prog} --help)", prog=self.command)
 
 
 def fail(message: str, code: int = 2, prog: str = "rig-autotune"):

@@ -1,4 +1,4 @@
-"""A study's definition (`studies/<env>.py`) and how a profile scales it.
+"""A study's definition (`studies/<env>.py`, loaded there and handed down) and how a profile scales it.
 
 Everything here is in the paper's units; `count_scale` and `epoch_scale` turn the paper's counts
 into a profile's, read from the profile's own values so that no scale is written twice.
@@ -6,12 +6,9 @@ into a profile's, read from the profile's own values so that no scale is written
 
 from __future__ import annotations
 
-import importlib
-import pkgutil
 from dataclasses import dataclass
 from typing import Literal
 
-import studies
 from rig.config import TrainConfig, make_config
 
 Mode = Literal["fixed", "autotune"]
@@ -105,19 +102,6 @@ class StudyDefinition:
                 raise ValueError(f"studies/{self.env}.py: {name} must be a range 0 < low <= high, got {low, high}")
         if self.trials < 1 or self.epochs < 1 or self.objective_epochs < 1 or not self.confirm_seeds:
             raise ValueError(f"studies/{self.env}.py: trials, epochs, objective_epochs and confirm_seeds must be >= 1")
-
-
-def load(env: str) -> StudyDefinition:
-    """`STUDY` of studies/<env>.py (hyphens as underscores); ValueError naming the available ones."""
-    module = env.replace("-", "_")
-    available = sorted(m.name.replace("_", "-") for m in pkgutil.iter_modules(studies.__path__))
-    if env not in available:
-        raise ValueError(f"no study definition for env {env!r} (studies/{module}.py); "
-                         f"defined: {', '.join(available)}")
-    definition = importlib.import_module(f"studies.{module}").STUDY
-    if definition.env != env:
-        raise ValueError(f"studies/{module}.py defines env {definition.env!r}; it must define {env!r}")
-    return definition
 
 
 def count_scale(profile: str) -> float:

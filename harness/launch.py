@@ -188,8 +188,11 @@ class _Progress:
 
     def __init__(self, studies: dict[str, optuna.Study], plans: dict[str, StudyPlan], workers: int):
         self.studies, self.plans, self.workers = studies, plans, workers
+        self.done: dict[str, int] = {}
+        # disable=None: no bars where stderr is not a terminal (a log file gets no cursor moves), but a
+        # plain line whenever a study's count of done trials changes
         self.bars = {name: tqdm(total=plan.budget, desc=name, position=i, unit="trial", dynamic_ncols=True,
-                                bar_format="{desc}: {n}/{total} {bar:20} {postfix}", file=sys.stderr)
+                                bar_format="{desc}: {n}/{total} {bar:20} {postfix}", file=sys.stderr, disable=None)
                      for i, (name, plan) in enumerate(plans.items())}
 
     def update(self) -> None:
@@ -201,12 +204,16 @@ class _Progress:
             remaining = max(0, plan.budget - tally.done(plan))
             # Remaining trials over the workers, each as long as the mean finished trial so far.
             eta = "?" if not durations else clock(sum(durations) / len(durations) * remaining / self.workers)
-            best = "-" if tally.best is None else f"{tally.best:.3f}"
+            best = "-" if tally.best is None else f"{tally.best:.4g}"
             postfix = f"running {tally.running}, failed {tally.failed}, best {best}, ETA {eta}"
-            if (bar.n, bar.postfix) != (tally.done(plan), postfix):  # a log file gets a line per change only
+            if bar.disable:
+                if self.done.get(name) != tally.done(plan):
+                    print(f"{name}: {tally.done(plan)}/{plan.budget} {postfix}", file=sys.stderr)
+            elif (bar.n, bar.postfix) != (tally.done(plan), postfix):
                 bar.n = tally.done(plan)
                 bar.set_postfix_str(postfix, refresh=False)
                 bar.refresh()
+            self.done[name] = tally.done(plan)
 
     def close(self) -> None:
         for bar in self.bars.values():
@@ -219,6 +226,14 @@ def clock(seconds: float) -> str:
     return f"{seconds // 3600}:{seconds // 60 % 60:02d}:{seconds % 60:02d}"
 
 
+def shown_params(params: dict) -> str:
+    """A trial's parameters as the command's lines show them: `N_e 3,432, N_b 182,087, N_theta 2,943 in paper
+    units`, or `xi 0.3488` (4 significant digits)."""
+    text = ", ".join(f"{name} {value:,}" if isinstance(value, int) else f"{name} {value:.4g}"
+                     for name, value in params.items())
+    return text + (" in paper units" if any(isinstance(value, int) for value in params.values()) else "")
+
+
 def _summary(studies: dict[str, optuna.Study], plans: dict[str, StudyPlan]) -> bool:
     """A line per study; whether every study is finished with its budget met."""
     met = True
@@ -227,9 +242,10 @@ def _summary(studies: dict[str, optuna.Study], plans: dict[str, StudyPlan]) -> b
         tally = _tally(study)
         line = f"{name}: {tally.done(plan)}/{plan.budget} done, {tally.failed} failed"
         if tally.best is not None and len(plan.objectives) > 1:
-            line += f", Pareto front of {len(study.best_trials)} trials, best distance {tally.best:.4f}"
+            line += f", Pareto front of {len(study.best_trials)} trials, best distance {tally.best:.4g}"
         elif tally.best is not None:
-            line += f", best {tally.best:.4f} (trial {study.best_trial.number}, {study.best_trial.params})"
+            best = study.best_trial
+            line += f", best {tally.best:.4g} (trial {best.number}, {shown_params(best.params)})"
         met = met and tally.finished(plan) and tally.done(plan) >= plan.budget
         print(line, file=sys.stderr)
     return met

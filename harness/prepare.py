@@ -16,6 +16,7 @@ in a confirmation study.
 from __future__ import annotations
 
 import dataclasses
+import sys
 
 import optuna
 from optuna.trial import TrialState
@@ -45,6 +46,7 @@ def prepare_tpe(target: StorageTarget, definition: StudyDefinition, modes: list[
             elif stored[name].budget != budget:  # --trials extends (or ends) a study
                 load_study(storage, name).set_user_attr(PLAN_ATTR, dataclasses.replace(stored[name],
                                                                                        budget=budget).to_attr())
+                _say_budget(name, stored[name].budget, budget, "COMPLETE trials")
             target.record_artifacts(load_study(storage, name))
     return list(plans)
 
@@ -112,7 +114,14 @@ def prepare_confirm(target: StorageTarget, definition: StudyDefinition, profile:
                                  f"best is now {run['params']}; use another --db to confirm the new values")
         if stored is not None and stored.budget < len(runs):  # --seeds adds runs
             study.set_user_attr(PLAN_ATTR, dataclasses.replace(stored, budget=len(runs)).to_attr())
+            _say_budget(name, stored.budget, len(runs), "planned runs")
     return name
+
+
+def _say_budget(name: str, before: int, now: int, what: str) -> None:
+    """One line: a rerun with another --trials (or none: the definition's) or more --seeds changed the budget."""
+    print(f"{name}: budget {'raised' if now > before else 'lowered'} from {before} to {now} {what} by this rerun",
+          file=sys.stderr)
 
 
 def _stored_plan(storage, name: str, plan: StudyPlan) -> StudyPlan | None:

@@ -40,6 +40,7 @@ from optuna.exceptions import UpdateFinishedTrialError
 from optuna.storages import RDBStorage, RetryFailedTrialCallback
 from optuna.trial import TrialState
 
+from harness.launch import shown_params
 from harness.objective import run_trial
 from harness.plan import StudyPlan, Tally
 from harness.storage import STORAGE_VAR, ClaimLock, StorageTarget, load_study, resolve, trials_with_heartbeat
@@ -180,7 +181,8 @@ def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int, d
                                checkpoint, resume)
             if not all(map(math.isfinite, values)):
                 raise ValueError(f"the objective is {values}")
-            line = f"{trial.params}: {', '.join(f'{v:.6g}' for v in values)} in {time.perf_counter() - start:.1f} s"
+            line = (f"{shown_params(trial.params)}: {', '.join(f'{v:.4g}' for v in values)} "
+                    f"in {time.perf_counter() - start:.1f} s")
         except optuna.TrialPruned as pruned:
             state, line = TrialState.PRUNED, str(pruned)
         except KeyboardInterrupt:

@@ -20,7 +20,7 @@ import optuna
 
 from harness.definition import LIMITED_BASELINES, count_scale
 from harness.args import OneLineParser, fail
-from harness.storage import STORAGE_VAR, STUDIES_DIR, check_writable
+from harness.storage import STORAGE_VAR, STUDIES_DIR, check_writable, shown_url
 from reports.catalog import Catalog, open_catalog
 from reports.claims import ALPHA, ClaimsTable, gather_claims
 from reports.draw import draw_bands, draw_coverage, draw_history, draw_importances, draw_pareto, draw_schedules
@@ -33,7 +33,8 @@ from reports.style import label
 from rig.config import PROFILES
 from rig.envs import CURRICULA
 
-REPORTS_DIR = Path(__file__).parent
+REPORTS_DIR = Path("reports")
+"""where REPORT.md and figures/ go by default: under the current folder, never into the installed package"""
 FORMATS = ("png", "pdf")
 
 
@@ -488,18 +489,18 @@ def _header(catalog: Catalog, given: bool, profile: str) -> str:
 
 def main(argv: list[str] | None = None) -> None:
     parser = OneLineParser(prog="python -m reports", description=__doc__.splitlines()[0])
-    parser.add_argument("--db", nargs="*", help="study DBs (SQLite files; default: studies/*.db unless --storage)")
+    parser.add_argument("--db", nargs="*", help="study DBs (SQLite files; default: studies/*.db under the current "
+                                                 "folder unless --storage)")
     parser.add_argument("--storage", nargs="*", default=[url for url in [os.environ.get(STORAGE_VAR)] if url],
                         help=f"storage URLs, e.g. postgresql://user:pw@host/db (default: the environment variable "
                              f"{STORAGE_VAR} if set)")
     parser.add_argument("--profile", choices=tuple(PROFILES), default="quick",
                         help="the profile whose studies are reported (default: quick)")
-    parser.add_argument("--out", type=Path, default=REPORTS_DIR, help="writes OUT/REPORT.md and OUT/figures/")
+    parser.add_argument("--out", type=Path, default=REPORTS_DIR,
+                        help="writes OUT/REPORT.md and OUT/figures/ (default: reports, under the current folder)")
     args = parser.parse_args(argv)
-    here = Path.cwd()
     urls = args.storage or []
-    dbs = args.db if args.db is not None or urls else sorted(  # shown relative to where make runs
-        str(p.relative_to(here) if p.is_relative_to(here) else p) for p in STUDIES_DIR.glob("*.db"))
+    dbs = args.db if args.db is not None or urls else sorted(map(str, STUDIES_DIR.glob("*.db")))
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     start = time.perf_counter()
     try:
@@ -508,5 +509,6 @@ def main(argv: list[str] | None = None) -> None:
         fail(str(error), prog=parser.prog)
     drawn = sum(len(s.files) for s in sections)
     notes = sum("**Not drawn:**" in s.text for s in sections)
-    print(f"wrote {args.out / 'REPORT.md'} and {drawn} figure files ({notes} sections are notes) "
+    read = ", ".join([*dbs, *map(shown_url, urls)]) or "no DB"
+    print(f"wrote {args.out / 'REPORT.md'} and {drawn} figure files ({notes} sections are notes) from {read} "
           f"in {time.perf_counter() - start:.1f} s", file=sys.stderr)

@@ -16,11 +16,12 @@ import numpy as np
 
 from experiments.elbo_diversity import ROBOT_VARIABLES
 from harness.definition import (GIVEN, LIMITED_BASELINES, OPTUNA_BEST, PBT_METHOD, TPE_METHODS, PaperResult,
-                                count_scale, load)
+                                count_scale)
 from harness.objective import OBJECTIVES, cost_value
 from harness.plan import DISTANCE_ONLY
 from reports.catalog import Catalog, Run, StudyRef, complete_runs, load_trajectories
 from rig.envs import CURRICULA, ENV_IDS
+from studies import load
 
 PAPER_ENVS = ("push", "multipush", "nowall", "multiwall")
 """the paper's E2 environments, in its order; other envs with studies follow alphabetically"""

@@ -231,7 +231,8 @@ def make_config(profile: str = "quick", **overrides) -> TrainConfig:
 def describe(config: TrainConfig) -> str:
     """The values that differ from the reference's (TrainConfig's defaults), for the start of every run."""
     reference = TrainConfig()
-    changed = [f"{f.name}={getattr(config, f.name)}" for f in dataclasses.fields(TrainConfig)
-               if getattr(config, f.name) != getattr(reference, f.name)]
+    changed = [f"{f.name}={value:.4g}" if isinstance(value, float) else f"{f.name}={value}"
+               for f in dataclasses.fields(TrainConfig)
+               if (value := getattr(config, f.name)) != getattr(reference, f.name)]
     # The reference code's values, not the paper's text: its -ELBO units and bounds come from the code (SPEC 2).
     return f"profile {config.profile}: " + (", ".join(changed) if changed else "the reference code's values")

@@ -13,6 +13,7 @@ import os
 import sys
 from pathlib import Path
 
+import studies
 from harness.args import OneLineParser, fail, port, positive
 from harness.storage import STORAGE_VAR
 from rig.config import PROFILES, describe, make_config
@@ -110,7 +111,8 @@ class _Progress:
     def __init__(self, epochs: int, disable: bool):
         from tqdm import tqdm
 
-        self.bar = tqdm(total=epochs, unit="epoch", disable=disable, dynamic_ncols=True)
+        # disable=None: no bar where stderr is not a terminal (a log file gets no cursor moves)
+        self.bar = tqdm(total=epochs, unit="epoch", disable=disable or None, dynamic_ncols=True)
 
     def __call__(self, stats) -> None:
         self.bar.set_postfix(img_dist=f"{stats.image_distance:.2f}", goal_dist=f"{stats.goal_distance:.2f}",
@@ -129,14 +131,20 @@ def _print_start(config) -> None:
     print(device.describe(config), file=sys.stderr)
 
 
+def _add_study_env_arg(p, default: str | None = "nowall", help: str = "(default: nowall)") -> None:
+    """--env, one of the envs with a definition in studies/, the list that --help and the refusals show."""
+    p.add_argument("--env", default=default, choices=studies.ENVS, metavar="ENV",
+                   help=f"an env with a study definition in studies/: {', '.join(studies.ENVS)} {help}")
+
+
 def _add_storage_args(p, default: str) -> None:
-    p.add_argument("--db", help=f"SQLite database file (default: {default})")
+    p.add_argument("--db", help=f"SQLite database file (default: {default}, under the current folder)")
     p.add_argument("--storage", default=os.environ.get(STORAGE_VAR) or None,
                    help="a SQLAlchemy URL instead of --db: postgresql://user:pw@host/db (workers on many machines) or "
                         f"sqlite:///path (default: the environment variable {STORAGE_VAR}, which keeps a password "
                         "off the command line)")
     p.add_argument("--artifacts", help="folder of the trials' trajectories (default: DB-artifacts next to the "
-                                       "SQLite file, else studies/artifacts)")
+                                       "SQLite file, else studies/artifacts under the current folder)")
 
 
 def _add_worker_args(p) -> None:
@@ -161,7 +169,7 @@ def _add_study(subparsers) -> None:
         "study", help="Optuna TPE over the fixed counts and/or xi (experiment E2)",
         description="Create the env's TPE studies (<env>-fixed-<profile>, <env>-autotune-<profile>) once and run "
                     "worker processes on them until each has its budget of COMPLETE trials. Rerunning resumes.")
-    p.add_argument("--env", default="nowall", help="an env with a definition in studies/ (default: nowall)")
+    _add_study_env_arg(p)
     p.add_argument("--mode", choices=("both", "fixed", "autotune"), default="both",
                    help="which studies: fixed (N_e, N_b, N_theta), autotune (xi), or both (default)")
     p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
@@ -204,7 +212,7 @@ def _add_confirm(subparsers) -> None:
                     "in the same storage with a run per seed of the Optuna-best fixed counts, the Optuna-best "
                     "xi and each limited baseline, and run workers on it. A definition with given values (the "
                     "curricula of E4: nav-curriculum, robot-curriculum) runs those instead, with no TPE study.")
-    p.add_argument("--env", default="nowall", help="an env with a definition in studies/ (default: nowall)")
+    _add_study_env_arg(p)
     p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
     p.add_argument("--seeds", type=positive, help="runs per method (default: the definition's, 10)")
     _add_objectives_arg(p)
@@ -223,7 +231,7 @@ def _add_pbt(subparsers) -> None:
                     "epochs as one TPE study), perturbed every INTERVAL epochs. Each member's final lineage is "
                     "recorded as a trial of <env>-pbt-<profile> in the same storage, for the reports. Needs Ray "
                     "Tune: pip install '.[pbt]'.")
-    p.add_argument("--env", default="nowall", help="an env with a definition in studies/ (default: nowall)")
+    _add_study_env_arg(p)
     p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
     p.add_argument("--population", type=positive, help="members (default: the definition's TPE trials, 40)")
     p.add_argument("--interval", type=positive, help="epochs between perturbations (default: a fifth of a run)")
@@ -234,14 +242,14 @@ def _add_pbt(subparsers) -> None:
 
 
 def _pbt(args) -> None:
-    from harness.definition import load, scaled_epochs
+    from harness.definition import scaled_epochs
     from harness.pbt import PbtSettings, run_pbt
     from harness.storage import resolve
     from rig.envs import env_schedule
 
     try:
         env_schedule(args.env)
-        definition = load(args.env)
+        definition = studies.load(args.env)
         epochs = scaled_epochs(definition, args.profile)
         settings = PbtSettings(population=args.population or definition.trials,
                                interval=args.interval or max(1, epochs // 5), quantile=0.25, resample=0.25,
@@ -263,14 +271,14 @@ def _pbt(args) -> None:
 def _add_dashboard(subparsers) -> None:
     p = subparsers.add_parser("dashboard", help="optuna-dashboard on a storage, bound to 127.0.0.1",
                               description="Serve optuna-dashboard on the storage at http://127.0.0.1:PORT.")
-    p.add_argument("--env", default="nowall", help="whose default database to show (default: nowall)")
+    _add_study_env_arg(p, default=None, help="whose default database (studies/ENV.db) to show (default: the database "
+                                             "under studies/ written last, i.e. the latest study's)")
     p.add_argument("--port", type=port, default=8080, help="(default 8080)")
-    _add_storage_args(p, "studies/ENV.db")
+    _add_storage_args(p, "studies/ENV.db, see --env")
     p.set_defaults(run=_dashboard)
 
 
 def _study(args) -> None:
-    from harness.definition import load
     from harness.devices import for_workers, require_bf16
     from harness.launch import default_threads
     from harness.objective import parse_objectives
@@ -283,7 +291,7 @@ def _study(args) -> None:
     try:
         objectives = parse_objectives(args.objectives)
         env_schedule(args.env)
-        definition = load(args.env)
+        definition = studies.load(args.env)
         devices = for_workers(args.device, args.workers)
         if args.bf16:
             require_bf16(devices)
@@ -319,7 +327,6 @@ def _worker(args) -> None:
 
 
 def _confirm(args) -> None:
-    from harness.definition import load
     from harness.devices import for_workers, require_bf16
     from harness.objective import parse_objectives
     from harness.prepare import prepare_confirm
@@ -336,7 +343,7 @@ def _confirm(args) -> None:
         devices = for_workers(args.device, args.workers)
         if args.bf16:
             require_bf16(devices)
-        definition = load(args.env)
+        definition = studies.load(args.env)
         seeds = args.seeds or len(definition.confirm_seeds)
         if seeds > len(definition.confirm_seeds):
             raise ValueError(f"--seeds {seeds}: the study definition of {args.env} defines {len(definition.confirm_seeds)} seeds")
@@ -358,10 +365,11 @@ def _run_workers(target, names: list[str], args, devices) -> None:
 
 def _dashboard(args) -> None:
     from harness.launch import serve_dashboard
-    from harness.storage import resolve
+    from harness.storage import latest_db, resolve
 
     try:
-        target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=True)
+        db = args.db or (None if args.env or args.storage else str(latest_db()))
+        target = resolve(args.env, db, args.storage, args.artifacts, must_exist=True)
         target.check_artifacts()
         print(f"optuna-dashboard on {target.shown}: http://127.0.0.1:{args.port}", file=sys.stderr)
         serve_dashboard(target, args.port)
@@ -391,7 +399,6 @@ def _add_calibrate(subparsers) -> None:
 
 
 def _calibrate(args) -> None:
-    from harness.definition import load
     from rig.calibrate import calibrate
     from rig.device import resolve
     from rig.envs import env_schedule
@@ -401,7 +408,7 @@ def _calibrate(args) -> None:
         config = make_config(args.profile, env=args.env, mode="autotune", seed=args.seed, threads=args.threads,
                              elbo_convention=args.elbo_convention, beta=args.beta, device=resolve(args.device))
         try:
-            definition = load(args.env)
+            definition = studies.load(args.env)
         except ValueError:  # an env without a study definition: the paper's range, no paper value
             definition = None
         xi_range = definition.xi if definition else (0.1, 2.0)
@@ -434,7 +441,7 @@ SUBCOMMANDS = (_add_train, _add_calibrate, _add_study, _add_worker, _add_confirm
 
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="rig-autotune", description=__doc__.splitlines()[0])
-    subparsers = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
+    subparsers = parser.add_subparsers(dest="command", required=True)
     for add in SUBCOMMANDS:
         add(subparsers)
     return parser

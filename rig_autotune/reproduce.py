@@ -6,13 +6,15 @@ experiments.elbo_diversity`), the regime at this profile (`python -m experiments
 one autotune run per env, for the report's comparison with the paper profile's), then per env of E2 the two TPE studies (`rig-autotune study`) and the
 confirmation runs (`rig-autotune confirm`, whose push runs also give E3's coverage), then the curricula of E4
 (`rig-autotune confirm` on their given values), then `python -m reports`. A step whose trials are all stored
-is skipped. Before each step a line gives the plan's progress in trials and an ETA from the mean duration of
-the trials stored so far.
+is skipped. Before each step a line gives the plan's progress in trials and an ETA: each step's trials left
+times the CPU seconds of one, measured on its stored trials or, before any is stored, the profile's measured
+cost (TRIAL_COSTS), over the cores that its workers use.
 """
 
 from __future__ import annotations
 
-import argparse
+import os
+import statistics
 import subprocess
 import sys
 import time
@@ -22,17 +24,37 @@ from pathlib import Path
 import optuna
 from optuna.trial import TrialState
 
+import studies
 from experiments import elbo_diversity
-from harness.definition import load
+from harness.args import OneLineParser, fail, positive
+from harness.definition import scaled_epochs
 from harness.launch import clock
 from harness.plan import StudyPlan, Tally, study_name
 from harness.storage import resolve
-from rig.config import PROFILES
+from rig.config import PROFILES, make_config
 
 E2_ENVS = ("nowall", "multiwall", "push", "multipush")
 """the static envs of E2 (push also gives E3's coverage)"""
 E4_CURRICULA = ("nav-curriculum", "robot-curriculum")
 RESULTS_DIR = Path("results")
+
+
+@dataclass(frozen=True)
+class TrialCost:
+    """What one trial of a profile costs, in CPU seconds, for an ETA before the plan has stored any."""
+
+    epoch_s: float
+    """one epoch of a RIG trial (E2, E4), counted in its cost user attribute's cpu_s"""
+    e1_s: float
+    """one run of E1 (its wall_s user attribute: one thread in a process of its own)"""
+
+
+TRIAL_COSTS = {"smoke": TrialCost(epoch_s=1.0, e1_s=5.0),
+               "quick": TrialCost(epoch_s=5.5, e1_s=70.0)}
+"""Means measured on the project's shared 2-core Xeon: quick from the 600 RIG trials and 39 E1 runs in
+results/quick/ (2026-12; a quick trial of 15 epochs is ~80 CPU-s), smoke from a smoke plan's 15 trials
+and 10 E1 runs. Workers' start-up (seconds a step) is not counted. The paper profile has none measured
+on a CPU: its ETA waits for its first stored trial. Remeasure when a profile's sizes or counts change."""
 
 
 @dataclass(frozen=True)
@@ -49,40 +71,46 @@ class Step:
     """the studies whose done trials count (empty: every study of the profile in db)"""
     trials: int
     """done trials that complete it (0: always runs, e.g. the report)"""
+    trial_cpu_s: float | None = None
+    """the CPU seconds of one of its trials before any is stored (TRIAL_COSTS), None where not measured"""
 
 
 def plan(profile: str, out: Path, workers: int, envs: tuple[str, ...] = E2_ENVS,
          curricula: tuple[str, ...] = E4_CURRICULA, e1: bool = True, trials: int | None = None,
          seeds: int | None = None) -> tuple[Step, ...]:
     """The steps at `profile` into folder `out`; `trials` and `seeds` shrink the studies (tests)."""
-    steps = []
+    steps, cost = [], TRIAL_COSTS.get(profile)
     if e1:
         e1_profile = elbo_diversity.PROFILES[profile]
         count = len(elbo_diversity.SETTINGS) * len(e1_profile.seeds) + \
             sum(len(values) for values in elbo_diversity.ROBOT_VARIABLES.values()) * len(e1_profile.robot_seeds)
         db = out / "elbo-diversity.db"
         steps.append(Step("E1: -ELBO against image diversity (MNIST classes, reach camera and workspace)",
-                          ("experiments.elbo_diversity", "--profile", profile, "--db", str(db)), db, (), count))
+                          ("experiments.elbo_diversity", "--profile", profile, "--db", str(db)), db, (), count,
+                          cost and cost.e1_s))
     db = out / "elbo-regime.db"  # the paper profile's runs there are hours each: python -m experiments.elbo_regime
     steps.append(Step("the regime: L through an autotune run at the paper's xi, on every env of E2",
                       ("experiments.elbo_regime", "--profile", profile, "--db", str(db), "--runs",
-                       str(out / "elbo-regime-runs"), "--envs", *envs), db, (), len(envs)))
+                       str(out / "elbo-regime-runs"), "--envs", *envs), db, (), len(envs),
+                      cost and cost.epoch_s * make_config(profile).epochs))
     run_args = ("--profile", profile, "--workers", str(workers))
     for env in envs:
-        definition, db = load(env), out / f"{env}.db"
+        definition, db = studies.load(env), out / f"{env}.db"
         budget = trials or definition.trials
         runs = (seeds or len(definition.confirm_seeds)) * (2 + len(definition.baselines))
         shrink = (*(("--trials", str(trials)) if trials else ()),)
+        trial_cpu_s = cost and cost.epoch_s * scaled_epochs(definition, profile)
         steps.append(Step(f"E2 {env}: TPE over (N_e, N_b, N_theta) and over xi",
                           ("rig_autotune", "study", "--env", env, *run_args, "--db", str(db), *shrink), db,
-                          (study_name(env, "fixed", profile), study_name(env, "autotune", profile)), 2 * budget))
+                          (study_name(env, "fixed", profile), study_name(env, "autotune", profile)), 2 * budget,
+                          trial_cpu_s))
         steps.append(_confirm(f"E2 {env}: best fixed, best xi and the limited baselines per seed", env, db,
-                              run_args, seeds, runs, profile))
+                              run_args, seeds, runs, profile, trial_cpu_s))
     for curriculum in curricula:
-        definition, db = load(curriculum), out / f"{curriculum}.db"
+        definition, db = studies.load(curriculum), out / f"{curriculum}.db"
         runs = (seeds or len(definition.confirm_seeds)) * (2 + len(definition.baselines))
         steps.append(_confirm(f"E4 {curriculum}: the paper's xi against fixed counts", curriculum, db, run_args,
-                              seeds, runs, profile))
+                              seeds, runs, profile, cost and cost.epoch_s * scaled_epochs(definition, profile)))
     # Every DB in `out` too: a plan run in parts (--envs push) reports on what the earlier parts stored.
     dbs = sorted({str(step.db) for step in steps} | {str(db) for db in out.glob("*.db")})
     steps.append(Step("the report", ("reports", "--profile", profile, "--out", str(out), "--db", *dbs),
@@ -91,10 +119,10 @@ def plan(profile: str, out: Path, workers: int, envs: tuple[str, ...] = E2_ENVS,
 
 
 def _confirm(name: str, env: str, db: Path, run_args: tuple[str, ...], seeds: int | None, runs: int,
-             profile: str) -> Step:
+             profile: str, trial_cpu_s: float | None) -> Step:
     command = ("rig_autotune", "confirm", "--env", env, *run_args, "--db", str(db),
                *(("--seeds", str(seeds)) if seeds else ()))
-    return Step(name, command, db, (study_name(env, "confirm", profile),), runs)
+    return Step(name, command, db, (study_name(env, "confirm", profile),), runs, trial_cpu_s)
 
 
 @dataclass(frozen=True)
@@ -103,8 +131,8 @@ class Progress:
 
     done: int
     """done trials (COMPLETE; in a confirmation also those that failed with an error, which are not rerun)"""
-    seconds: tuple[float, ...]
-    """durations of its finished trials"""
+    cpu_s: tuple[float, ...]
+    """CPU seconds of each of its COMPLETE trials (a RIG trial's cost, an E1 run's wall_s)"""
 
 
 def progress(step: Step, profile: str) -> Progress:
@@ -113,7 +141,7 @@ def progress(step: Step, profile: str) -> Progress:
     storage = resolve(None, str(step.db), None, None, must_exist=True).open()
     names = step.studies or tuple(s.study_name for s in optuna.get_all_study_summaries(storage, include_best_trial=False)
                                   if s.study_name.endswith(f"-{profile}"))
-    done, seconds = 0, []
+    done, cpu_s = 0, []
     for name in names:
         if name not in optuna.get_all_study_names(storage):
             continue
@@ -121,18 +149,27 @@ def progress(step: Step, profile: str) -> Progress:
         trials = study.get_trials(deepcopy=False)
         tally = Tally.of(trials)
         done += tally.done(StudyPlan.from_study(study)) if step.studies else tally.complete
-        seconds += [(t.datetime_complete - t.datetime_start).total_seconds() for t in trials
-                    if t.state == TrialState.COMPLETE and t.datetime_start and t.datetime_complete]
-    return Progress(min(done, step.trials), tuple(seconds))
+        cpu_s += [_cpu_s(t) for t in trials if t.state == TrialState.COMPLETE and _cpu_s(t) is not None]
+    return Progress(min(done, step.trials), tuple(cpu_s))
+
+
+def _cpu_s(trial: optuna.trial.FrozenTrial) -> float | None:
+    """A RIG trial's CPU seconds (its cost), or an E1 run's wall_s (one thread in a process of its own)."""
+    return trial.user_attrs["cost"]["cpu_s"] if "cost" in trial.user_attrs else trial.user_attrs.get("wall_s")
 
 
 def status_line(index: int, steps: tuple[Step, ...], profile: str, workers: int) -> str:
-    """`[reproduce i/n] <step>: its trials; the plan's trials and ETA`."""
+    """`[reproduce i/n] <step>: its trials; the plan's trials and ETA`. The ETA: each step's trials left times
+    the CPU seconds of one (the mean of its stored trials, else the profile's measured cost), over the cores
+    that the workers use."""
     states = [progress(step, profile) for step in steps]
     total, done = sum(s.trials for s in steps), sum(p.done for p in states)
-    durations = [d for p in states for d in p.seconds]
-    remaining = total - done
-    eta = clock(sum(durations) / len(durations) * remaining / workers) if durations else "?"
+    left = [(s.trials - p.done, statistics.mean(p.cpu_s) if p.cpu_s else s.trial_cpu_s) for s, p in zip(steps, states)]
+    cores = min(workers, len(os.sched_getaffinity(0)))
+    if any(trials and cpu_s is None for trials, cpu_s in left):
+        eta = f"unknown (no measured cost of a {profile} trial)"
+    else:
+        eta = clock(sum(trials * cpu_s for trials, cpu_s in left if trials) / cores)
     step, state = steps[index], states[index]
     own = f"{state.done}/{step.trials} trials stored" if step.trials else "always rerun"
     return f"[reproduce {index + 1}/{len(steps)}] {step.name} ({own}); plan {done}/{total} trials, ETA {eta}"
@@ -157,20 +194,18 @@ def run(steps: tuple[Step, ...], profile: str, workers: int) -> int:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m rig_autotune.reproduce", description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="python -m rig_autotune.reproduce", description=__doc__.splitlines()[0])
     parser.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="(default: quick)")
     parser.add_argument("--out", type=Path, help="results folder (default: results/PROFILE)")
-    parser.add_argument("--workers", type=int, default=4, help="worker processes of each study (default 4)")
+    parser.add_argument("--workers", type=positive, default=4, help="worker processes of each study (default 4)")
     parser.add_argument("--envs", nargs="*", choices=E2_ENVS, default=E2_ENVS, help="E2's envs (default: all four)")
     parser.add_argument("--curricula", nargs="*", choices=E4_CURRICULA, default=E4_CURRICULA,
                         help="E4's curricula (default: both)")
     parser.add_argument("--no-e1", action="store_true", help="leave out E1")
-    parser.add_argument("--trials", type=int, help="TPE trials per study (default: the definitions', 40)")
-    parser.add_argument("--seeds", type=int, help="confirmation seeds per method (default: the definitions', 10)")
+    parser.add_argument("--trials", type=positive, help="TPE trials per study (default: the definitions', 40)")
+    parser.add_argument("--seeds", type=positive, help="confirmation seeds per method (default: the definitions', 10)")
     parser.add_argument("--dry-run", action="store_true", help="print the plan and its progress, run nothing")
     args = parser.parse_args(argv)
-    if args.workers < 1 or (args.trials or 1) < 1 or (args.seeds or 1) < 1:
-        parser.error("--workers, --trials and --seeds must be >= 1")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     out = args.out or RESULTS_DIR / args.profile
     steps = plan(args.profile, out, args.workers, tuple(args.envs), tuple(args.curricula), not args.no_e1,
@@ -183,8 +218,7 @@ def main(argv: list[str] | None = None) -> None:
             return
         code = run(steps, args.profile, args.workers)
     except ValueError as error:  # a DB of the plan that is not an Optuna storage, or unreadable
-        print(f"reproduce: error: {error}", file=sys.stderr)
-        sys.exit(2)
+        fail(str(error), prog=parser.prog)
     sys.exit(code)
 
 

@@ -20,7 +20,6 @@ from optuna.trial import TrialState
 
 from harness import objective as objective_module
 from harness import worker
-from harness.definition import load
 from harness.objective import run_trial
 from harness.plan import PLAN_ATTR, StudyPlan
 from harness.prepare import prepare_tpe
@@ -30,6 +29,7 @@ from rig.config import TrainConfig, make_config
 from rig_autotune.cli import main as cli_main
 from reports.catalog import load_trajectories, open_catalog
 from rig.trainer import NonFiniteLossError
+from studies import load
 from studyrun import (COMMAND, ROOT, alive, assert_each_interrupted_trial_requeued_once, children, cli, harness_files,
                       running_trials, snapshot, sqlite_url, start, storage_env, study_of, tree, worker_pid)
 
@@ -359,8 +359,11 @@ def _other_sqlite(path):
 
 
 @pytest.mark.parametrize("args, prepare, message", [
-    (["study", "--env", "nosuch", "--db", "{tmp}/a.db"], None, "unknown env 'nosuch'"),
-    (["study", "--env", "multicolor", "--db", "{tmp}/a.db"], None, "no study definition for env 'multicolor'"),
+    (["study", "--env", "nosuch", "--db", "{tmp}/a.db"], None, "rig-autotune: error: argument --env: invalid choice"),
+    # an env of rig/ without a study definition is refused with the list of those that have one, and only those
+    (["study", "--env", "multicolor", "--db", "{tmp}/a.db"], None,
+     "invalid choice: 'multicolor' (choose from 'multipush', 'multiwall', 'nav-curriculum', 'nowall', 'push', "
+     "'robot-curriculum')"),
     (["study", "--trials", "0", "--db", "{tmp}/a.db"], None, "argument --trials: must be >= 1, got 0"),
     (["study", "--objectives", "foo", "--db", "{tmp}/a.db"], None, "--objectives 'foo': choose distance, or"),
     (["study", "--objectives", "cost,distance", "--db", "{tmp}/a.db"], None, "--objectives 'cost,distance'"),

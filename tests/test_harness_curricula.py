@@ -6,7 +6,8 @@ import sys
 import optuna
 import pytest
 
-from harness.definition import GIVEN, load
+from harness.definition import GIVEN
+from studies import load
 
 
 @pytest.mark.parametrize("env", ["nav-curriculum", "robot-curriculum"])

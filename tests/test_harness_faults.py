@@ -18,12 +18,12 @@ from optuna.trial import TrialState
 
 from harness import storage as storage_module
 from harness import worker
-from harness.definition import load
 from harness.prepare import prepare_tpe
 from harness.storage import resolve
 from rig import checkpoint as checkpoints
 from rig.config import TrainConfig, make_config
 from rig.trainer import EpochStats, train
+from studies import load
 from studyrun import (ROOT, assert_each_interrupted_trial_requeued_once, children, cli, running_trials, sqlite_url,
                       start, storage_env, study_of, wait_until_gone, worker_pid)
 

@@ -21,7 +21,7 @@ from optuna.trial import TrialState
 
 from experiments import elbo_diversity as e1
 from harness import pbt
-from harness.definition import LIMITED_BASELINES, Counts, load, scaled_counts
+from harness.definition import LIMITED_BASELINES, Counts, scaled_counts
 from harness.plan import PLAN_ATTR, StudyPlan
 from harness.prepare import prepare_confirm, prepare_tpe
 from harness.storage import resolve
@@ -35,6 +35,7 @@ from reports.style import label
 from rig import checkpoint as checkpoints
 from rig.config import make_config
 from rig.trainer import train
+from studies import load
 
 PROFILE = "smoke"
 SEEDS = 2

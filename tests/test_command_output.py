@@ -1,0 +1,89 @@
+"""What a user reads on the command line and where files land, checked without training (the quickstart
+test in test_docs.py runs a smoke train and study from an empty folder): one error prefix, parameters at
+4 significant digits, a note when a rerun changes a budget, the dashboard's default DB, the dry run's ETA."""
+
+import os
+import time
+from pathlib import Path
+
+import pytest
+
+import studies
+from harness.launch import clock, shown_params
+from harness.prepare import prepare_tpe
+from harness.storage import latest_db, resolve
+from rig.config import describe, make_config
+from rig_autotune import reproduce
+from rig_autotune.cli import main as cli_main
+
+
+@pytest.mark.parametrize("args", [["study", "--trials", "0"], ["stud"], [], ["train", "--xi", "x"],
+                                  ["dashboard", "--port", "0"], ["confirm", "--env", "reach"]])
+def test_every_refusal_of_the_command_has_one_prefix(args, capsys):
+    with pytest.raises(SystemExit) as stopped:
+        cli_main(args)
+    err = capsys.readouterr().err
+    assert stopped.value.code == 2 and err.startswith("rig-autotune: error: ") and len(err.splitlines()) == 1, err
+
+
+def test_the_envs_a_study_accepts_are_the_definitions_in_studies(capsys):
+    assert studies.ENVS == ("multipush", "multiwall", "nav-curriculum", "nowall", "push", "robot-curriculum")
+    with pytest.raises(SystemExit):
+        cli_main(["study", "--help"])
+    assert ",".join(studies.ENVS) in "".join(capsys.readouterr().out.split())  # --help names the same list
+    with pytest.raises(ValueError, match="defined: multipush, multiwall, nav-curriculum, nowall, push, robot-curr"):
+        studies.load("reach")
+
+
+def test_parameters_and_the_profile_are_shown_at_4_significant_digits():
+    assert shown_params({"xi": 0.34878527126234876}) == "xi 0.3488"
+    assert shown_params({"N_e": 3432, "N_b": 182087, "N_theta": 2943}) == \
+        "N_e 3,432, N_b 182,087, N_theta 2,943 in paper units"
+    assert "count_scale=0.01667," in describe(make_config("smoke"))  # 1/60
+
+
+def test_a_rerun_that_changes_a_budget_says_so(tmp_path, capsys):
+    target = resolve("nowall", str(tmp_path / "a.db"), None, None, must_exist=False)
+    for budget in (2, 2, 3, 1):
+        prepare_tpe(target, studies.load("nowall"), ["fixed"], "smoke", budget, heartbeat_s=30)
+    assert capsys.readouterr().err.splitlines() == [
+        "nowall-fixed-smoke: budget raised from 2 to 3 COMPLETE trials by this rerun",
+        "nowall-fixed-smoke: budget lowered from 3 to 1 COMPLETE trials by this rerun"]
+
+
+def test_the_dashboard_opens_the_db_written_last_under_the_current_folder(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ValueError, match=f"no database in '{tmp_path}/studies'"):
+        latest_db()
+    with pytest.raises(SystemExit) as stopped:  # said in one line, nothing created
+        cli_main(["dashboard"])
+    assert stopped.value.code == 2 and "run `rig-autotune study` first" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+    (tmp_path / "studies").mkdir()
+    for age, name in enumerate(("multiwall", "nowall", "push")):  # push written first, multiwall last
+        (tmp_path / "studies" / f"{name}.db").touch()
+        os.utime(tmp_path / "studies" / f"{name}.db", (time.time() - 100 * age,) * 2)
+    assert latest_db() == Path("studies/multiwall.db")
+    os.utime(tmp_path / "studies" / "push.db", None)
+    (tmp_path / "studies" / "nowall.db-wal").touch()  # a running study writes its WAL file first
+    assert latest_db() == Path("studies/nowall.db")
+
+
+def test_the_default_db_is_under_the_current_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    target = resolve("nowall", None, None, None, must_exist=False)
+    assert target.sqlite_path == tmp_path / "studies" / "nowall.db" and not (tmp_path / "studies").exists()
+    target.open()  # the folder is made when the storage is first opened
+    assert target.sqlite_path.exists()
+
+
+def test_a_dry_run_of_a_fresh_folder_gives_an_eta_from_the_profiles_measured_cost(tmp_path):
+    steps = reproduce.plan("quick", tmp_path, workers=4)
+    cores = min(4, len(os.sched_getaffinity(0)))
+    expected = clock(sum(step.trials * step.trial_cpu_s for step in steps if step.trials) / cores)
+    line = reproduce.status_line(0, steps, "quick", workers=4)
+    assert line.endswith(f"plan 0/{sum(s.trials for s in steps)} trials, ETA {expected}"), line
+    e2 = next(step for step in steps if step.name.startswith("E2 nowall"))
+    assert e2.trial_cpu_s == reproduce.TRIAL_COSTS["quick"].epoch_s * 15  # quick's 15 epochs
+    paper = reproduce.plan("paper", tmp_path, workers=4)
+    assert reproduce.status_line(0, paper, "paper", 4).endswith("ETA unknown (no measured cost of a paper trial)")
