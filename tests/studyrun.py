@@ -60,8 +60,10 @@ def tree(path):
 
 
 def harness_files():
-    """What the harness may create in studies/: databases, their locks and artifact folders."""
-    return sorted(p.name for p in STUDIES_DIR.iterdir() if p.suffix == ".db" or "-" in p.name or p.name == "artifacts")
+    """What the harness may create in studies/ under the folder a command runs in (the repo, for the tests):
+    databases, their locks and artifact folders."""
+    return sorted(p.name for p in (ROOT / STUDIES_DIR).iterdir()
+                  if p.suffix == ".db" or "-" in p.name or p.name == "artifacts")
 
 
 def running_trials(db, name, parent, epochs=range(1, 10**6), timeout=240):
