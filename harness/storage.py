@@ -1,5 +1,5 @@
-"""Where the studies live: SQLite at `studies/<env>.db` under the current folder by default, or a
-PostgreSQL URL for workers on many machines; and the lock under which a worker decides whether to start a trial.
+"""Where the studies live: SQLite at `<env>.db` in the current folder by default, or a PostgreSQL URL for
+workers on many machines; and the lock under which a worker decides whether to start a trial.
 
 Every check here runs before anything is created, so bad input leaves what is stored as it was.
 """
@@ -25,9 +25,6 @@ from optuna.storages._rdb.models import BaseModel as _OptunaTables
 
 from rig.pretrain_cache import PretrainCache
 
-STUDIES_DIR = Path("studies")
-"""where the default databases (`<env>.db`) and artifacts go: relative to the folder the command runs in,
-never into the installed package"""
 SQLITE_TIMEOUT_S = 60
 """how long a SQLite writer waits for another one (the busy timeout); a storage write takes milliseconds"""
 CREATE_ATTEMPTS = 5
@@ -89,8 +86,6 @@ class StorageTarget:
         # SQLite: processes opening a new DB at once (workers, a dashboard, a report) take turns, since
         # concurrent schema creation fails in several ways; PostgreSQL's losers retry in _open.
         turn = self.lock().held() if self.sqlite_path is not None else nullcontext()
-        if self.sqlite_path is not None:  # the default folder, studies/ where the command runs, on first use
-            self.sqlite_path.parent.mkdir(parents=True, exist_ok=True)
         try:
             with turn:
                 return self._open(engine_kwargs, heartbeat)
@@ -182,9 +177,8 @@ class ClaimLock:
 
 def resolve(env: str | None, db: str | None, url: str | None, artifacts: str | None,
             must_exist: bool) -> StorageTarget:
-    """The storage named by --db or --storage (default studies/<env>.db under the current folder, which the
-    first study creates), validated; ValueError with one clear line otherwise. `must_exist`: the storage
-    must already hold studies (worker, confirm, dashboard)."""
+    """The storage named by --db or --storage (default `default_db(env)`), validated; ValueError with one
+    clear line otherwise. `must_exist`: the storage must already hold studies (worker, confirm, dashboard)."""
     if db and url:
         raise ValueError("give --db or --storage, not both")
     if url:
@@ -199,39 +193,48 @@ def resolve(env: str | None, db: str | None, url: str | None, artifacts: str | N
         elif parsed.get_backend_name() == "postgresql":
             _check_connects(parsed)
             return StorageTarget(url=url, sqlite_path=None,
-                                 artifacts=Path(artifacts) if artifacts else (STUDIES_DIR / "artifacts").resolve())
+                                 artifacts=Path(artifacts) if artifacts else Path("artifacts").resolve())
         else:
             raise ValueError(f"--storage: {parsed.get_backend_name()} is not supported; use SQLite or PostgreSQL")
-    default = db is None
-    if default:
+    if db is None:
         if env is None:
             raise ValueError("give --db or --storage")
-        db = STUDIES_DIR / f"{env}.db"
+        db = default_db(env)
     path = Path(db).resolve()
-    _check_sqlite(path, must_exist, default)
+    _check_sqlite(path, must_exist)
     return StorageTarget(url=f"sqlite:///{path}", sqlite_path=path,
                          artifacts=Path(artifacts) if artifacts else Path(f"{path}-artifacts"))
 
 
+def default_db(name: str) -> Path:
+    """`<name>.db` in the current folder: the default storage of env `name`'s studies (and of E1's), as
+    results/<profile>/ holds them, never inside the installed package. Not in a folder of its own: one
+    named like a package (studies/) would hide that package from `python -m` there, in an editable install."""
+    return Path(f"{name}.db")
+
+
+def local_dbs() -> list[Path]:
+    """The SQLite files in the current folder (`*.db`), sorted: what a report given no storage reads."""
+    return sorted(p for p in Path().glob("*.db") if p.is_file())
+
+
 def latest_db() -> Path:
-    """The SQLite file in studies/ under the current folder written last (a running study writes its -wal
-    file): the one the latest study used, for a command given no storage."""
-    found = [p for p in STUDIES_DIR.glob("*.db") if p.is_file()]
+    """Of local_dbs(), the one written last (a running study writes its -wal file): the latest study's,
+    for a dashboard given no storage."""
+    found = local_dbs()
     if not found:
-        raise ValueError(f"no database in {str(STUDIES_DIR.resolve())!r}; run `rig-autotune study` first, or give "
+        raise ValueError(f"no database (*.db) in {str(Path.cwd())!r}; run `rig-autotune study` first, or give "
                          "--env, --db or --storage")
     return max(found, key=lambda p: max(f.stat().st_mtime for f in (p, Path(f"{p}-wal")) if f.exists()))
 
 
-def _check_sqlite(path: Path, must_exist: bool, default: bool) -> None:
+def _check_sqlite(path: Path, must_exist: bool) -> None:
     if path.is_dir():
         raise ValueError(f"database {str(path)!r} is a directory, not a file")
     if not path.exists():
         if must_exist:
             raise ValueError(f"database {str(path)!r} does not exist; run `rig-autotune study` first")
-        if default:  # its folder is made when the storage is opened
-            check_writable(path.parent, "the database folder")
-        elif not path.parent.is_dir():
+        if not path.parent.is_dir():
             raise ValueError(f"cannot create database {str(path)!r}: folder {str(path.parent)!r} does not exist")
         return
     try:

@@ -20,7 +20,7 @@ import optuna
 
 from harness.definition import LIMITED_BASELINES, count_scale
 from harness.args import OneLineParser, fail
-from harness.storage import STORAGE_VAR, STUDIES_DIR, check_writable, shown_url
+from harness.storage import STORAGE_VAR, check_writable, local_dbs, shown_url
 from reports.catalog import Catalog, open_catalog
 from reports.claims import ALPHA, ClaimsTable, gather_claims
 from reports.draw import draw_bands, draw_coverage, draw_history, draw_importances, draw_pareto, draw_schedules
@@ -33,8 +33,6 @@ from reports.style import label
 from rig.config import PROFILES
 from rig.envs import CURRICULA
 
-REPORTS_DIR = Path("reports")
-"""where REPORT.md and figures/ go by default: under the current folder, never into the installed package"""
 FORMATS = ("png", "pdf")
 
 
@@ -475,7 +473,7 @@ def _header(catalog: Catalog, given: bool, profile: str) -> str:
              f"epochs count from 0; N_e, N_b, N_θ in figures are the profile's (× {count_scale(profile):.3g} of the "
              f"paper's), in tables of Optuna's choices the paper's.", ""]
     if not given:
-        lines.append("**No study DB was given or found** (studies/*.db): every figure below is a note.")
+        lines.append("**No study DB was given or found** (*.db here): every figure below is a note.")
     for db in catalog.read:
         names = [s.name for s in catalog.studies if s.db == db]
         lines.append(f"- `{db}`: {', '.join(f'`{n}`' for n in names) or 'no studies'}")
@@ -489,18 +487,19 @@ def _header(catalog: Catalog, given: bool, profile: str) -> str:
 
 def main(argv: list[str] | None = None) -> None:
     parser = OneLineParser(prog="python -m reports", description=__doc__.splitlines()[0])
-    parser.add_argument("--db", nargs="*", help="study DBs (SQLite files; default: studies/*.db under the current "
-                                                 "folder unless --storage)")
+    parser.add_argument("--db", nargs="*", help="study DBs (SQLite files; default: *.db in the current folder "
+                                                 "unless --storage)")
     parser.add_argument("--storage", nargs="*", default=[url for url in [os.environ.get(STORAGE_VAR)] if url],
                         help=f"storage URLs, e.g. postgresql://user:pw@host/db (default: the environment variable "
                              f"{STORAGE_VAR} if set)")
     parser.add_argument("--profile", choices=tuple(PROFILES), default="quick",
                         help="the profile whose studies are reported (default: quick)")
-    parser.add_argument("--out", type=Path, default=REPORTS_DIR,
-                        help="writes OUT/REPORT.md and OUT/figures/ (default: reports, under the current folder)")
+    parser.add_argument("--out", type=Path, default=Path("."),
+                        help="writes OUT/REPORT.md and OUT/figures/ (default: the current folder, beside its DBs, "
+                             "as results/PROFILE/ holds them)")
     args = parser.parse_args(argv)
     urls = args.storage or []
-    dbs = args.db if args.db is not None or urls else sorted(map(str, STUDIES_DIR.glob("*.db")))
+    dbs = args.db if args.db is not None or urls else list(map(str, local_dbs()))
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     start = time.perf_counter()
     try:

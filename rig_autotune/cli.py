@@ -138,13 +138,13 @@ def _add_study_env_arg(p, default: str | None = "nowall", help: str = "(default:
 
 
 def _add_storage_args(p, default: str) -> None:
-    p.add_argument("--db", help=f"SQLite database file (default: {default}, under the current folder)")
+    p.add_argument("--db", help=f"SQLite database file (default: {default}, in the current folder)")
     p.add_argument("--storage", default=os.environ.get(STORAGE_VAR) or None,
                    help="a SQLAlchemy URL instead of --db: postgresql://user:pw@host/db (workers on many machines) or "
                         f"sqlite:///path (default: the environment variable {STORAGE_VAR}, which keeps a password "
                         "off the command line)")
     p.add_argument("--artifacts", help="folder of the trials' trajectories (default: DB-artifacts next to the "
-                                       "SQLite file, else studies/artifacts under the current folder)")
+                                       "SQLite file, else artifacts in the current folder)")
 
 
 def _add_worker_args(p) -> None:
@@ -183,7 +183,7 @@ def _add_study(subparsers) -> None:
                    help="seconds between a running trial's heartbeats, for new studies; a trial silent for 3x "
                         "as long is failed and retried (default 30)")
     _add_worker_args(p)
-    _add_storage_args(p, "studies/ENV.db")
+    _add_storage_args(p, "ENV.db")
     p.set_defaults(run=_study)
 
 
@@ -219,7 +219,7 @@ def _add_confirm(subparsers) -> None:
     _add_bf16_arg(p)
     p.add_argument("--heartbeat", type=positive, default=30, help="as for study (default 30)")
     _add_worker_args(p)
-    _add_storage_args(p, "studies/ENV.db")
+    _add_storage_args(p, "ENV.db")
     p.set_defaults(run=_confirm)
 
 
@@ -237,7 +237,7 @@ def _add_pbt(subparsers) -> None:
     p.add_argument("--interval", type=positive, help="epochs between perturbations (default: a fifth of a run)")
     p.add_argument("--concurrent", type=positive, default=2, help="members training at once (default 2)")
     p.add_argument("--threads", type=positive, default=1, help="torch threads per member (default 1)")
-    _add_storage_args(p, "studies/ENV.db")
+    _add_storage_args(p, "ENV.db")
     p.set_defaults(run=_pbt)
 
 
@@ -271,10 +271,10 @@ def _pbt(args) -> None:
 def _add_dashboard(subparsers) -> None:
     p = subparsers.add_parser("dashboard", help="optuna-dashboard on a storage, bound to 127.0.0.1",
                               description="Serve optuna-dashboard on the storage at http://127.0.0.1:PORT.")
-    _add_study_env_arg(p, default=None, help="whose default database (studies/ENV.db) to show (default: the database "
-                                             "under studies/ written last, i.e. the latest study's)")
+    _add_study_env_arg(p, default=None, help="whose default database, ENV.db, to show (default: the *.db in the "
+                                             "current folder written last, i.e. the latest study's)")
     p.add_argument("--port", type=port, default=8080, help="(default 8080)")
-    _add_storage_args(p, "studies/ENV.db, see --env")
+    _add_storage_args(p, "see --env")
     p.set_defaults(run=_dashboard)
 
 

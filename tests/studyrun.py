@@ -11,7 +11,6 @@ import optuna
 import sqlalchemy
 from optuna.trial import TrialState
 
-from harness.storage import STUDIES_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMAND = [sys.executable, "-m", "rig_autotune"]
@@ -60,10 +59,10 @@ def tree(path):
 
 
 def harness_files():
-    """What the harness may create in studies/ under the folder a command runs in (the repo, for the tests):
-    databases, their locks and artifact folders."""
-    return sorted(p.name for p in (ROOT / STUDIES_DIR).iterdir()
-                  if p.suffix == ".db" or "-" in p.name or p.name == "artifacts")
+    """What the harness may create in the folder a command runs in (the repo, for the tests): databases,
+    their locks and artifact folders, a report."""
+    return sorted(p.name for p in ROOT.iterdir()
+                  if p.suffix == ".db" or ".db-" in p.name or p.name in ("artifacts", "REPORT.md", "figures"))
 
 
 def running_trials(db, name, parent, epochs=range(1, 10**6), timeout=240):

@@ -78,11 +78,11 @@ def test_make_hands_bf16_to_study_and_confirm():
 
 
 def test_make_dashboard_and_report_follow_env_and_db_as_make_study_does():
-    assert "--env" not in make_dry_run("dashboard")  # the DB written last under studies/
+    assert "--env" not in make_dry_run("dashboard")  # the *.db written last
     assert "--env 'push'" in make_dry_run("dashboard", "ENV=push")
     assert "--db 'x.db'" in make_dry_run("dashboard", "DB=x.db")
-    assert "--db" not in make_dry_run("report")  # every studies/*.db
-    assert "--db 'studies/push.db'" in make_dry_run("report", "ENV=push")
+    assert "--db" not in make_dry_run("report")  # every *.db
+    assert "--db 'push.db'" in make_dry_run("report", "ENV=push")
     assert "--db 'a.db' 'b.db'" in make_dry_run("report", "DB=a.db b.db", "ENV=push")
     assert "--db" not in make_dry_run("report", "ENV=push", "STORAGE=postgresql://rig@127.0.0.1/rig")
     assert "--out '/tmp/elsewhere'" in make_dry_run("report", "OUT=/tmp/elsewhere")

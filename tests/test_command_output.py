@@ -11,7 +11,7 @@ import pytest
 import studies
 from harness.launch import clock, shown_params
 from harness.prepare import prepare_tpe
-from harness.storage import latest_db, resolve
+from harness.storage import latest_db, local_dbs, resolve
 from rig.config import describe, make_config
 from rig_autotune import reproduce
 from rig_autotune.cli import main as cli_main
@@ -51,30 +51,26 @@ def test_a_rerun_that_changes_a_budget_says_so(tmp_path, capsys):
         "nowall-fixed-smoke: budget lowered from 3 to 1 COMPLETE trials by this rerun"]
 
 
-def test_the_dashboard_opens_the_db_written_last_under_the_current_folder(tmp_path, monkeypatch, capsys):
+def test_the_dashboard_opens_the_db_written_last_in_the_current_folder(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    with pytest.raises(ValueError, match=f"no database in '{tmp_path}/studies'"):
-        latest_db()
     with pytest.raises(SystemExit) as stopped:  # said in one line, nothing created
         cli_main(["dashboard"])
-    assert stopped.value.code == 2 and "run `rig-autotune study` first" in capsys.readouterr().err
+    assert stopped.value.code == 2 and "no database (*.db) in" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
-    (tmp_path / "studies").mkdir()
     for age, name in enumerate(("multiwall", "nowall", "push")):  # push written first, multiwall last
-        (tmp_path / "studies" / f"{name}.db").touch()
-        os.utime(tmp_path / "studies" / f"{name}.db", (time.time() - 100 * age,) * 2)
-    assert latest_db() == Path("studies/multiwall.db")
-    os.utime(tmp_path / "studies" / "push.db", None)
-    (tmp_path / "studies" / "nowall.db-wal").touch()  # a running study writes its WAL file first
-    assert latest_db() == Path("studies/nowall.db")
+        (tmp_path / f"{name}.db").touch()
+        os.utime(tmp_path / f"{name}.db", (time.time() - 100 * age,) * 2)
+    assert local_dbs() == [Path("multiwall.db"), Path("nowall.db"), Path("push.db")]
+    assert latest_db() == Path("multiwall.db")
+    os.utime(tmp_path / "push.db", None)
+    assert latest_db() == Path("push.db")
+    (tmp_path / "nowall.db-wal").touch()  # a running study writes its WAL file first
+    assert latest_db() == Path("nowall.db")
 
 
-def test_the_default_db_is_under_the_current_folder(tmp_path, monkeypatch):
+def test_the_default_db_is_in_the_current_folder(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    target = resolve("nowall", None, None, None, must_exist=False)
-    assert target.sqlite_path == tmp_path / "studies" / "nowall.db" and not (tmp_path / "studies").exists()
-    target.open()  # the folder is made when the storage is first opened
-    assert target.sqlite_path.exists()
+    assert resolve("nowall", None, None, None, must_exist=False).sqlite_path == tmp_path / "nowall.db"
 
 
 def test_a_dry_run_of_a_fresh_folder_gives_an_eta_from_the_profiles_measured_cost(tmp_path):
