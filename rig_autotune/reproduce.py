@@ -52,9 +52,10 @@ class TrialCost:
 TRIAL_COSTS = {"smoke": TrialCost(epoch_s=1.0, e1_s=5.0),
                "quick": TrialCost(epoch_s=5.5, e1_s=70.0)}
 """Means measured on the project's shared 2-core Xeon: quick from the 600 RIG trials and 39 E1 runs in
-results/quick/ (2026-12; a quick trial of 15 epochs is ~80 CPU-s), smoke from a smoke plan's 15 trials
-and 10 E1 runs. Workers' start-up (seconds a step) is not counted. The paper profile has none measured
-on a CPU: its ETA waits for its first stored trial. Remeasure when a profile's sizes or counts change."""
+results/quick/ (2026-12; over every env and count of the plan, 82 CPU-s a 15-epoch trial), smoke from a
+smoke plan's 15 trials and 10 E1 runs. Workers' start-up (seconds a step) is not counted. The paper
+profile has none measured on a CPU: its ETA waits for its first stored trial. Remeasure when a profile's
+sizes or counts change."""
 
 
 @dataclass(frozen=True)
