@@ -50,12 +50,13 @@ class TrialCost:
 
 
 TRIAL_COSTS = {"smoke": TrialCost(epoch_s=1.0, e1_s=5.0),
-               "quick": TrialCost(epoch_s=5.5, e1_s=70.0)}
-"""Means measured on the project's shared 2-core Xeon: quick from the 600 RIG trials and 39 E1 runs in
-results/quick/ (2026-12; over every env and count of the plan, 82 CPU-s a 15-epoch trial), smoke from a
-smoke plan's 15 trials and 10 E1 runs. Workers' start-up (seconds a step) is not counted. The paper
-profile has none measured on a CPU: its ETA waits for its first stored trial. Remeasure when a profile's
-sizes or counts change."""
+               "quick": TrialCost(epoch_s=17.0, e1_s=70.0)}
+"""Means measured on the project's shared 2-core Xeon (2026-12). quick: the quick plan's first three whole
+runs (its regime step, autotune at the paper's xi on nowall, multiwall, push: 225-292 CPU-s for 15 epochs,
+each pretraining its own VAE; a TPE search's trials share one, so theirs comes out high until they are
+stored), and 39 E1 runs of results/quick-v1 (E1 does not depend on the trainer's profile). smoke: a smoke
+plan's 15 trials and 10 E1 runs. Workers' start-up (seconds a step) is not counted. The paper profile has
+none measured: its ETA waits for its first stored trial. Remeasure when a profile's sizes or counts change."""
 
 
 @dataclass(frozen=True)
