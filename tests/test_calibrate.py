@@ -45,8 +45,8 @@ def test_calibrate_bad_input_is_one_line():
 
 
 def _plan(profile):
-    from harness.definition import load
     from harness.plan import StudyPlan
+    from studies import load
 
     return StudyPlan.create(load("multiwall"), "tpe", "autotune", profile, 40, 30)
 

@@ -15,7 +15,7 @@ from optuna.distributions import CategoricalDistribution
 from optuna.trial import TrialState
 
 from experiments import elbo_diversity as e1, elbo_regime
-from harness.definition import LIMITED_BASELINES, load
+from harness.definition import LIMITED_BASELINES
 from harness.plan import PLAN_ATTR, StudyPlan, study_name
 from reports import gather
 from reports.build import build
@@ -23,6 +23,7 @@ from reports.catalog import open_catalog
 from reports.claims import INCONCLUSIVE, NOT_REPRODUCED, PARTLY, REPRODUCED, gather_claims
 from rig.config import make_config
 from rig.envs import CURRICULA
+from studies import load
 
 PROFILE = "quick"
 SEEDS = tuple(range(1000, 1010))
