@@ -120,8 +120,6 @@ class _Start:
 
 
 def _start(config: TrainConfig, env_name: str, cache: PretrainCache | None = None) -> _Start:
-    if config.threads:
-        torch.set_num_threads(config.threads)
     vae_trainer, terms = _pretrained(config, env_name, cache)
     # The run's own streams start here, whatever pretraining drew: runs that share a pretrained VAE
     # (config.vae_seed) differ only by their seed and parameters.
@@ -134,6 +132,8 @@ def _start(config: TrainConfig, env_name: str, cache: PretrainCache | None = Non
 def _pretrained(config: TrainConfig, env_name: str, cache: PretrainCache | None) -> tuple[VAETrainer, ElboTerms]:
     """The VAE pretrained on goal images of `env_name`, from config.pretrain_seed's streams alone, or the
     same VAE from the cache."""
+    if config.threads:  # the number of threads can change a sum's order and so the last bits (the cache key has it)
+        torch.set_num_threads(config.threads)
     torch_seed, images_seed, batches_seed = np.random.SeedSequence([config.pretrain_seed, 1]).spawn(3)
     torch.manual_seed(int(torch_seed.generate_state(1)[0]))
     # Built on the CPU and then moved: the same weights on every device.

@@ -66,3 +66,18 @@ def test_runs_that_share_a_vae_seed_share_its_pretraining_and_nothing_else(tmp_p
     # and the same VAE as a run whose own seed is 7
     assert train(make_config("smoke", epochs=1, threads=1, seed=7), pretrain_cache=cache).pretrain == first.pretrain
     assert len(pretrainings) == 1
+
+
+def test_a_calibration_pretrains_with_the_runs_threads(tmp_path):
+    import torch
+
+    from rig.trainer import pretrain
+
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        config = make_config("smoke", threads=1)
+        assert pretrain(config, PretrainCache(tmp_path)) == train(config).pretrain  # as its own run pretrains
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)
