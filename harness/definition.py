@@ -24,6 +24,8 @@ GIVEN = {"fixed": "given-fixed", "autotune": "given-xi"}
 """the confirmation runs of a definition's given values (`StudyDefinition.given`)"""
 PBT_METHOD = "pbt"
 """the members of a population-based training run over the fixed counts (harness.pbt)"""
+PBT_BEST = "pbt-best"
+"""the confirmation runs of the PBT study's best member: its lineage's counts of every epoch, replayed"""
 
 
 @dataclass(frozen=True)

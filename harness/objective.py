@@ -54,8 +54,8 @@ process (all its threads). Every one is minimised."""
 
 def _configure(trial: optuna.Trial, plan: StudyPlan, threads: int, device: str) -> TrainConfig:
     """The trial's config, with method, mode and seed recorded. Planned runs (confirm, retries) carry
-    method, mode, seed and their parameters; a new TPE trial samples its parameters and trains with
-    seed plan.seed + its number."""
+    method, mode, seed and their parameters (a replayed PBT lineage its schedule too); a new TPE trial
+    samples its parameters and trains with seed plan.seed + its number."""
     mode = trial.user_attrs.get("mode", plan.mode)
     seed = trial.user_attrs.get("seed", plan.seed + trial.number)
     trial.set_user_attr("method", trial.user_attrs.get("method", TPE_METHODS.get(plan.mode)))
@@ -66,6 +66,9 @@ def _configure(trial: optuna.Trial, plan: StudyPlan, threads: int, device: str) 
                         n_b=trial.suggest_int("N_b", *plan.n_b, log=True),
                         n_theta=trial.suggest_int("N_theta", *plan.n_theta, log=True))
         overrides = scaled_counts(counts, plan.profile)
+        if "schedule" in trial.user_attrs:  # a PBT lineage replayed: every epoch's counts, in the paper's units
+            overrides["schedule"] = tuple(tuple(scaled_counts(Counts(*epoch), plan.profile).values())
+                                          for epoch in trial.user_attrs["schedule"])
     else:
         overrides = {"xi": trial.suggest_float("xi", *plan.xi, log=True)}
     return make_config(plan.profile, env=plan.env, mode=mode, seed=seed, epochs=plan.epochs, threads=threads,

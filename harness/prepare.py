@@ -20,7 +20,8 @@ import dataclasses
 import optuna
 from optuna.trial import TrialState
 
-from harness.definition import GIVEN, OPTUNA_BEST, Counts, Mode, StudyDefinition
+from harness.definition import (GIVEN, OPTUNA_BEST, PBT_BEST, PBT_METHOD, Counts, Mode, StudyDefinition, count_scale,
+                                scaled_epochs)
 from harness.objective import OBJECTIVES
 from harness.plan import DISTANCE_ONLY, PLAN_ATTR, StudyPlan, Tally, study_name
 from harness.storage import StorageTarget, load_study
@@ -77,8 +78,9 @@ def xi_range_line(neg_elbo: float, plan: StudyPlan) -> str:
 def prepare_confirm(target: StorageTarget, definition: StudyDefinition, profile: str, seeds: int,
                     heartbeat_s: int, bf16: bool = False) -> str:
     """The confirmation study's name, with every planned run enqueued: for each seed, the best values of
-    both TPE studies (which must have reached their budgets) or the definition's given values, and each
-    limited baseline."""
+    both TPE studies (which must have reached their budgets) or the definition's given values, each
+    limited baseline, and where the storage holds the env's PBT study its best member's schedule
+    (pbt-best). A study confirmed before the PBT study existed gains its runs on a rerun."""
     storage = target.open()
     if definition.given is not None:
         names = GIVEN
@@ -87,10 +89,12 @@ def prepare_confirm(target: StorageTarget, definition: StudyDefinition, profile:
         names = OPTUNA_BEST
         values = {mode: _best_params(storage, study_name(definition.env, mode, profile), definition, profile)
                   for mode in ("fixed", "autotune")}
-    methods = [(names[mode], mode, values[mode]) for mode in ("fixed", "autotune")]
-    methods += [(b.name, "fixed", _params(b.counts)) for b in definition.baselines]
-    runs = [{"method": method, "mode": mode, "seed": seed, "params": params}
-            for seed in definition.confirm_seeds[:seeds] for method, mode, params in methods]
+    methods = [(names[mode], mode, values[mode], None) for mode in ("fixed", "autotune")]
+    methods += [(b.name, "fixed", _params(b.counts), None) for b in definition.baselines]
+    pbt = _pbt_best(storage, definition, profile)
+    methods += [(PBT_BEST, "fixed", *pbt)] if pbt is not None else []
+    runs = [{"method": method, "mode": mode, "seed": seed, "params": params, "schedule": schedule}
+            for seed in definition.confirm_seeds[:seeds] for method, mode, params, schedule in methods]
     name = study_name(definition.env, "confirm", profile)
     plan = StudyPlan.create(definition, "confirm", None, profile, len(runs), heartbeat_s, bf16=bf16)
     with target.lock().held():
@@ -105,11 +109,14 @@ def prepare_confirm(target: StorageTarget, definition: StudyDefinition, profile:
                    if _counts_as_planned(t)}
         for run in runs:
             trial = present.get((run["method"], run["seed"]))
+            attrs = {k: run[k] for k in ("method", "mode", "seed", "schedule") if run[k] is not None}
             if trial is None:
-                study.enqueue_trial(run["params"], user_attrs={k: run[k] for k in ("method", "mode", "seed")})
-            elif _planned_params(trial) != run["params"]:
-                raise ValueError(f"study {name} already ran {run['method']} with {_planned_params(trial)}, but the "
-                                 f"best is now {run['params']}; use another --db to confirm the new values")
+                study.enqueue_trial(run["params"], user_attrs=attrs)
+            elif (_planned_params(trial), trial.user_attrs.get("schedule")) != (run["params"], run["schedule"]):
+                planned = _described(_planned_params(trial), trial.user_attrs.get("schedule"))
+                raise ValueError(f"study {name} already ran {run['method']} with {planned}, but the best "
+                                 f"is now {_described(run['params'], run['schedule'])}; use another --db to confirm "
+                                 f"the new values")
         if stored is not None and stored.budget < len(runs):  # --seeds adds runs
             study.set_user_attr(PLAN_ATTR, dataclasses.replace(stored, budget=len(runs)).to_attr())
     return name
@@ -137,6 +144,30 @@ def _best_params(storage, name: str, definition: StudyDefinition, profile: str) 
         raise ValueError(f"study {name} has {tally.complete}/{plan.budget} COMPLETE trials; finish it first "
                          f"(rerun `rig-autotune study --env {definition.env} --profile {profile}`)")
     return study.best_trial.params
+
+
+def _pbt_best(storage, definition: StudyDefinition, profile: str) -> tuple[dict, list[list[int]]] | None:
+    """The PBT study's best member, the one of the lowest objective (as Ray's PBT ranks its members): its
+    final counts and its lineage's counts of every epoch, both in the paper's units as fixed params are
+    (scaled_counts gives the lineage's back exactly: a count in the profile's units over count_scale <= 1,
+    rounded, scales back to itself); None without a PBT study with a COMPLETE member."""
+    name = study_name(definition.env, PBT_METHOD, profile)
+    if name not in optuna.get_all_study_names(storage):
+        return None
+    study = load_study(storage, name)
+    if not Tally.of(study.get_trials(deepcopy=False)).complete:
+        return None
+    best, scale = study.best_trial, count_scale(profile)
+    series = best.user_attrs["series"]
+    schedule = [[round(n / scale) for n in epoch] for epoch in zip(series["n_e"], series["n_b"], series["n_theta"])]
+    if len(schedule) != scaled_epochs(definition, profile):
+        raise ValueError(f"study {name}'s best member trained {len(schedule)} epochs, the confirmation runs "
+                         f"{scaled_epochs(definition, profile)}; rerun PBT or use another --db")
+    return best.params, schedule
+
+
+def _described(params: dict, schedule: list | None) -> str:
+    return f"{params}" + (f" and schedule {schedule}" if schedule is not None else "")
 
 
 def _params(counts: Counts) -> dict:

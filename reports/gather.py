@@ -15,8 +15,8 @@ import gymnasium as gym
 import numpy as np
 
 from experiments.elbo_diversity import ROBOT_VARIABLES
-from harness.definition import (GIVEN, LIMITED_BASELINES, OPTUNA_BEST, PBT_METHOD, TPE_METHODS, PaperResult,
-                                count_scale, load)
+from harness.definition import (GIVEN, LIMITED_BASELINES, OPTUNA_BEST, PBT_BEST, PBT_METHOD, TPE_METHODS,
+                                PaperResult, count_scale, load)
 from harness.objective import OBJECTIVES, cost_value
 from harness.plan import DISTANCE_ONLY
 from reports.catalog import Catalog, Run, StudyRef, complete_runs, load_trajectories
@@ -24,9 +24,10 @@ from rig.envs import CURRICULA, ENV_IDS
 
 PAPER_ENVS = ("push", "multipush", "nowall", "multiwall")
 """the paper's E2 environments, in its order; other envs with studies follow alphabetically"""
-METHODS = (OPTUNA_BEST["autotune"], OPTUNA_BEST["fixed"], PBT_METHOD, GIVEN["autotune"], GIVEN["fixed"],
+METHODS = (OPTUNA_BEST["autotune"], OPTUNA_BEST["fixed"], PBT_BEST, PBT_METHOD, GIVEN["autotune"], GIVEN["fixed"],
            *(b.name for b in LIMITED_BASELINES))
-"""the confirmation methods in the order of the paper's legend, with PBT's population (beyond the paper)"""
+"""the confirmation methods in the order of the paper's legend, with PBT's best schedule replayed and its
+population (beyond the paper)"""
 COVERAGE_FRACTIONS = (0.4, 0.8)
 """the paper's coverage epochs, 20 and 40 of 50, as fractions of a run"""
 

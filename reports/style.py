@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from harness.definition import GIVEN, LIMITED_BASELINES, OPTUNA_BEST, PBT_METHOD, TPE_METHODS
+from harness.definition import GIVEN, LIMITED_BASELINES, OPTUNA_BEST, PBT_BEST, PBT_METHOD, TPE_METHODS
 
 LABELS: dict[str, str] = {
     OPTUNA_BEST["autotune"]: "Optuna + auto-tuning (best ξ)",
     OPTUNA_BEST["fixed"]: "Optuna, fixed counts (best N_e, N_b, N_θ)",
     PBT_METHOD: "PBT over N_e, N_b, N_θ (final population)",
+    PBT_BEST: "PBT's best schedule of N_e, N_b, N_θ (replayed)",
     GIVEN["autotune"]: "auto-tuning (given ξ)",
     GIVEN["fixed"]: "fixed counts (given N_e, N_b, N_θ)",
     TPE_METHODS["autotune"]: "TPE trials over ξ",
@@ -19,6 +20,7 @@ COLORS: dict[str, str] = {
     OPTUNA_BEST["autotune"]: "tab:green",
     OPTUNA_BEST["fixed"]: "tab:blue",
     PBT_METHOD: "tab:brown",
+    PBT_BEST: "tab:brown",
     GIVEN["autotune"]: "tab:green",
     GIVEN["fixed"]: "tab:blue",
     TPE_METHODS["autotune"]: "tab:green",
@@ -39,6 +41,7 @@ LINESTYLES: dict[str, object] = {
     "limited-exploration": (0, (5, 2)),
     "limited-buffer": (0, (1, 1.5)),
     "limited-updates": (0, (5, 1.5, 1, 1.5)),
+    PBT_BEST: (0, (3, 1.5)),  # in the colour of PBT's population, whose best schedule it replays
 }
 
 

@@ -43,8 +43,11 @@ def autotune_counts(neg_elbo: float, xi: float, path_length: int, bounds: tuple[
                   n_theta=clip(int(scaled), bounds))
 
 
-def epoch_counts(config: TrainConfig, previous_neg_elbo: float | None) -> Counts:
-    """Fixed mode, and autotune before its first measurement, use the configured counts."""
+def epoch_counts(config: TrainConfig, epoch: int, previous_neg_elbo: float | None) -> Counts:
+    """The counts of epoch `epoch` (from 0): fixed mode's schedule entry, or its configured counts, as
+    autotune's before its first measurement."""
+    if config.schedule is not None:
+        return Counts(*config.schedule[epoch])
     if config.mode == "fixed" or previous_neg_elbo is None:
         return Counts(n_e=config.n_e, n_b=config.n_b, n_theta=config.n_theta)
     return autotune_counts(previous_neg_elbo, config.xi, config.max_path_length, (config.n_min, config.n_max),

@@ -52,6 +52,8 @@ class TrainConfig:
     """replay-buffer capacity in transitions (fixed mode; autotune's value before the first -ELBO)"""
     n_theta: int = 3000
     """SAC gradient updates per epoch (fixed mode; autotune's value before the first -ELBO)"""
+    schedule: tuple[tuple[int, int, int], ...] | None = None
+    """fixed mode: the (N_e, N_b, N_theta) of every epoch, e.g. a PBT lineage replayed; None: n_e, n_b, n_theta each"""
     n_min: int = 100
     """lower clip of N_e and N_theta in autotune mode"""
     n_max: int = 6000
@@ -140,6 +142,14 @@ class TrainConfig:
         _check(self.vae_pretrain_images >= 10, f"vae_pretrain_images must be >= 10, got {self.vae_pretrain_images}")
         _check(self.n_b >= self.max_path_length,
                f"n_b ({self.n_b}) must hold at least one episode of {self.max_path_length} steps")
+        if self.schedule is not None:
+            _check(self.mode == "fixed", "schedule is for fixed mode only (autotune's rule sets the counts)")
+            _check(len(self.schedule) == self.epochs,
+                   f"schedule must have one (N_e, N_b, N_theta) per epoch, {len(self.schedule)} for {self.epochs}")
+            for epoch, counts in enumerate(self.schedule):
+                _check(len(counts) == 3 and min(counts) >= 1 and counts[1] >= self.max_path_length,
+                       f"schedule: epoch {epoch} has {tuple(counts)}; each (N_e, N_b, N_theta) must be >= 1, "
+                       f"N_b at least one episode of {self.max_path_length} steps")
         fractions = (self.relabel_rollout, self.relabel_prior)
         _check(all(0 <= f <= 1 for f in fractions) and sum(fractions) <= 1,
                "relabel_rollout and relabel_prior must be in [0, 1] and sum to at most 1")
@@ -162,6 +172,8 @@ class TrainConfig:
         values = dict(values)
         if "hidden_sizes" in values:
             values["hidden_sizes"] = tuple(values["hidden_sizes"])
+        if values.get("schedule") is not None:  # JSON gives lists back
+            values["schedule"] = tuple(map(tuple, values["schedule"]))
         return cls(**values)
 
 

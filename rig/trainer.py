@@ -190,7 +190,7 @@ def train(config: TrainConfig, callback: Callback | None = None, pretrain_cache:
             run.switch(stage_of[epoch], list(stage_of).index(epoch))
         neg_elbo = run.history[-1].neg_elbo if run.history else None
         env_steps, grad_updates = (run.history[-1].env_steps, run.history[-1].grad_updates) if run.history else (0, 0)
-        counts = epoch_counts(config, neg_elbo)
+        counts = epoch_counts(config, epoch, neg_elbo)
         run.buffer.set_capacity(counts.n_b)
         _explore(run.env, run.vae, run.sac, run.buffer, counts.n_e, run.goal_rng)
         env_steps += counts.n_e
@@ -279,7 +279,7 @@ def _new_sac(config: TrainConfig, action_dim: int) -> SAC:
 
 
 def _new_buffer(config: TrainConfig, action_dim: int, rng: np.random.Generator) -> LatentReplayBuffer:
-    return LatentReplayBuffer(epoch_counts(config, None).n_b, IMAGE_SHAPE[1:] + IMAGE_SHAPE[:1], action_dim,
+    return LatentReplayBuffer(epoch_counts(config, 0, None).n_b, IMAGE_SHAPE[1:] + IMAGE_SHAPE[:1], action_dim,
                               config.latent_dim, rng, config.device, frames_device(config))
 
 

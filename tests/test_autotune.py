@@ -43,12 +43,12 @@ def test_rule_rejects_nan():
 
 def test_defaults_before_first_measurement_and_fixed_mode():
     config = make_config("paper", mode="autotune", xi=0.5)
-    assert epoch_counts(config, None) == Counts(n_e=3000, n_b=300_000, n_theta=3000)
-    assert epoch_counts(config, 2000.0) == Counts(n_e=1001, n_b=50_000, n_theta=1000)
+    assert epoch_counts(config, 0, None) == Counts(n_e=3000, n_b=300_000, n_theta=3000)
+    assert epoch_counts(config, 1, 2000.0) == Counts(n_e=1001, n_b=50_000, n_theta=1000)
     quick = make_config("quick", mode="autotune", xi=0.5)
-    assert epoch_counts(quick, 2000.0) == Counts(n_e=101, n_b=5000, n_theta=100)
+    assert epoch_counts(quick, 1, 2000.0) == Counts(n_e=101, n_b=5000, n_theta=100)
     fixed = make_config("paper", mode="fixed", n_e=123, n_b=4567, n_theta=89)
-    assert epoch_counts(fixed, 2000.0) == Counts(n_e=123, n_b=4567, n_theta=89)
+    assert epoch_counts(fixed, 1, 2000.0) == Counts(n_e=123, n_b=4567, n_theta=89)
 
 
 @pytest.mark.parametrize("field,value", [("xi", 0.0), ("xi", -1.0), ("n_e", 0), ("n_theta", 0), ("n_b", 0),
