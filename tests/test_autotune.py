@@ -1,7 +1,10 @@
+import dataclasses
+import json
+
 import pytest
 
 from rig.autotune import Counts, autotune_counts, epoch_counts
-from rig.config import make_config
+from rig.config import TrainConfig, make_config
 
 
 def test_rule_values():
@@ -61,3 +64,22 @@ def test_config_rejects_out_of_range(field, value):
 def test_unknown_profile():
     with pytest.raises(ValueError, match="unknown profile"):
         make_config("huge")
+
+
+def test_a_schedule_sets_every_epochs_counts_and_survives_the_trials_json():
+    schedule = ((10, 100, 20), (20, 50, 10), (50, 200, 5))
+    config = make_config("smoke", mode="fixed", schedule=schedule)
+    assert [epoch_counts(config, epoch, 2000.0) for epoch in range(3)] == [Counts(*counts) for counts in schedule]
+    # The `config` user attribute comes back from the storage as JSON, lists for tuples.
+    assert TrainConfig.from_dict(json.loads(json.dumps(dataclasses.asdict(config)))) == config
+
+
+@pytest.mark.parametrize("overrides,message", [
+    (dict(mode="autotune"), "fixed mode only"),
+    (dict(schedule=((10, 100, 20),) * 2), "one .* per epoch, 2 for 3"),
+    (dict(schedule=((10, 100, 20), (0, 100, 20), (10, 100, 20))), r"epoch 1 has \(0, 100, 20\)"),
+    (dict(schedule=((10, 100, 20), (10, 100, 20), (10, 49, 20))), r"epoch 2 has .* one episode of 50 steps"),
+])
+def test_config_rejects_a_schedule_that_does_not_fit(overrides, message):
+    with pytest.raises(ValueError, match=message):
+        make_config("smoke", **{"mode": "fixed", "schedule": ((10, 100, 20),) * 3, **overrides})

@@ -69,6 +69,21 @@ def test_the_counts_may_change_at_the_epoch_a_run_resumes(tmp_path):
     assert [e.env_steps for e in epochs] == [50, 120, 190] and epochs[-1].buffer_size <= 500
 
 
+def test_a_scheduled_run_resumes_on_its_schedule_and_refuses_another(tmp_path):
+    # A replayed PBT lineage (pbt-best) whose worker died: its retry resumes on the same schedule.
+    schedule = ((50, 2000, 50), (70, 500, 30), (20, 800, 60))
+    config = make_config("smoke", threads=1, mode="fixed", epochs=3, schedule=schedule)
+    whole = train(config)
+    assert [(e.n_e, e.n_b, e.n_theta) for e in whole.epochs] == list(schedule)
+    path = tmp_path / "state.pt"
+    with pytest.raises(_Crash):
+        train(config, crash_after(0), checkpoint=path)
+    assert untimed(train(config, resume=load(path)).epochs) == untimed(whole.epochs)
+    other = make_config("smoke", threads=1, mode="fixed", epochs=3, schedule=(schedule[0],) * 3)
+    with pytest.raises(CheckpointError, match="other settings: schedule"):
+        train(other, resume=load(path))
+
+
 def test_a_checkpoint_of_other_settings_is_refused_with_one_line(tmp_path):
     path = tmp_path / "state.pt"
     with pytest.raises(_Crash):

@@ -20,8 +20,9 @@ from optuna.trial import TrialState
 
 from harness import objective as objective_module
 from harness import worker
-from harness.definition import load
+from harness.definition import PBT_BEST, PBT_METHOD, Counts, load, scaled_counts
 from harness.objective import run_trial
+from harness.pbt import PARAMS
 from harness.plan import PLAN_ATTR, StudyPlan
 from harness.prepare import prepare_tpe
 from harness.storage import resolve
@@ -194,6 +195,52 @@ def test_confirm_rerun_while_runs_still_wait_adds_and_changes_nothing(smoke, tmp
     before = snapshot(study_of(sqlite_url(db), name))
     assert prepare_confirm(target, load("nowall"), "smoke", 1, 30) == name
     assert snapshot(study_of(sqlite_url(db), name)) == before
+
+
+def add_pbt_study(url, members):
+    """A PBT study as harness.pbt records it: per member its objective and its lineage's counts of every
+    epoch in the paper's units (the series holds them in smoke's, the params the last epoch's)."""
+    plan = StudyPlan.create(load("nowall"), "pbt", "fixed", "smoke", len(members), 30)
+    study = optuna.create_study(study_name="nowall-pbt-smoke", storage=url, direction="minimize")
+    study.set_user_attr(PLAN_ATTR, plan.to_attr())
+    ranges = dict(zip(PARAMS, (plan.n_e, plan.n_b, plan.n_theta)))
+    for member, (value, schedule) in enumerate(members):
+        scaled = [scaled_counts(Counts(*counts), "smoke") for counts in schedule]
+        series = {"epoch": list(range(len(schedule))), **{key: [c[key] for c in scaled] for key in scaled[0]}}
+        study.add_trial(optuna.trial.create_trial(
+            value=value, params=dict(zip(PARAMS, schedule[-1])),
+            distributions={k: optuna.distributions.IntDistribution(*ranges[k], log=True) for k in PARAMS},
+            user_attrs={"method": PBT_METHOD, "mode": "fixed", "seed": member, "member": member, "series": series}))
+    return study
+
+
+def test_confirm_replays_the_best_pbt_lineage_at_each_seed_also_in_a_study_confirmed_before(smoke, tmp_path):
+    from harness.prepare import prepare_confirm
+
+    db = tmp_path / "copy.db"
+    with sqlite3.connect(smoke["db"]) as source, sqlite3.connect(db) as copy:
+        source.backup(copy)
+    url, target = sqlite_url(db), resolve("nowall", str(db), None, None, must_exist=True)
+    name = prepare_confirm(target, load("nowall"), "smoke", 1, 30)  # before PBT: the five methods
+    assert study_of(url, name).user_attrs["plan"]["budget"] == 5
+    # 1234 and 777 are 20.6 and 12.9 in smoke's units: the replay must train PBT's 21 and 13.
+    best = ((1234, 5000, 777), (1200, 3000, 600), (3000, 12000, 300))
+    pbt = add_pbt_study(url, [(0.9, ((100, 3000, 100),) * 3), (0.4, best), (0.6, ((6000, 300_000, 6000),) * 3)])
+    result = cli("confirm", "--env", "nowall", "--profile", "smoke", "--seeds", 1, "--db", db)
+    assert result.returncode == 0, result.stderr[-3000:]
+    confirm = study_of(url, name)
+    assert confirm.user_attrs["plan"]["budget"] == 6  # the confirmation made before gains the run
+    replays = [t for t in confirm.get_trials() if t.user_attrs["method"] == PBT_BEST]
+    assert [(t.state, t.user_attrs["seed"]) for t in replays] == [(TrialState.COMPLETE, 1000)]
+    lineage, series = pbt.trials[1].user_attrs["series"], replays[0].user_attrs["series"]
+    assert [series[k] for k in ("n_e", "n_b", "n_theta")] == [lineage[k] for k in ("n_e", "n_b", "n_theta")]
+    assert series["n_e"] == [21, 20, 50] and series["n_theta"] == [13, 10, 5]
+    assert replays[0].params == pbt.trials[1].params and replays[0].user_attrs["config"]["mode"] == "fixed"
+    assert len(confirm.get_trials()) == 6
+    prepare_confirm(target, load("nowall"), "smoke", 2, 30)  # a second seed plans the replay there too
+    planned = {t.user_attrs["seed"]: t.user_attrs["schedule"] for t in study_of(url, name).get_trials()
+               if t.user_attrs["method"] == PBT_BEST}
+    assert planned == {1000: [list(c) for c in ((1260, 4980, 780), *best[1:])], 1001: planned[1000]}
 
 
 MO_NAMES = ["nowall-fixed-mo-cost-smoke", "nowall-autotune-mo-cost-smoke"]
