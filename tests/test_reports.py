@@ -517,6 +517,25 @@ def test_pbt_is_a_third_method_in_the_comparison_and_the_totals(pbt_db):
                                                                           for t in members]))
 
 
+def test_pbts_best_schedule_replayed_is_a_method_of_the_comparison_and_the_totals(pbt_db, tmp_path):
+    db = tmp_path / "nowall.db"
+    with sqlite3.connect(pbt_db) as source, sqlite3.connect(db) as copy:
+        source.backup(copy)
+    target = resolve(None, str(db), None, None, must_exist=True)
+    work(target, [prepare_confirm(target, load("nowall"), PROFILE, SEEDS, 30)], 1)
+    replays = by_method(db, "nowall-confirm-smoke")["pbt-best"]
+    best = min(trials(db, "nowall-pbt-smoke"), key=lambda t: t.value)
+    assert len(replays) == SEEDS and all(t.user_attrs["series"]["n_e"] == best.user_attrs["series"]["n_e"]
+                                         for t in replays)
+    catalog = open_catalog([str(db)])
+    data = gather.gather_comparison(catalog, PROFILE)
+    assert [b.key for b in data.panels[0].bands] == [*METHODS[:2], "pbt-best", "pbt", *METHODS[2:]]
+    assert_band(next(b for b in data.panels[0].bands if b.key == "pbt-best"), replays, "image_distance")
+    assert label("pbt-best") in legend_texts(draw_bands(data))
+    row = next(r for r in gather.gather_totals(catalog, PROFILE).rows if r.method == "pbt-best")
+    assert row.runs == SEEDS and row.seeds == tuple(t.user_attrs["seed"] for t in replays)
+
+
 def test_the_schedule_figure_draws_each_members_counts_beside_auto_tunings(pbt_db, catalog, tmp_path):
     data = gather.gather_schedules(open_catalog([str(pbt_db)]), PROFILE)
     assert [p.title for p in data.panels] == ["nowall: N_e", "nowall: N_b", "nowall: N_θ"]
