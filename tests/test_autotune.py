@@ -1,7 +1,10 @@
+import dataclasses
+import json
+
 import pytest
 
 from rig.autotune import Counts, autotune_counts, epoch_counts
-from rig.config import make_config
+from rig.config import TrainConfig, make_config
 
 
 def test_rule_values():
@@ -43,12 +46,12 @@ def test_rule_rejects_nan():
 
 def test_defaults_before_first_measurement_and_fixed_mode():
     config = make_config("paper", mode="autotune", xi=0.5)
-    assert epoch_counts(config, None) == Counts(n_e=3000, n_b=300_000, n_theta=3000)
-    assert epoch_counts(config, 2000.0) == Counts(n_e=1001, n_b=50_000, n_theta=1000)
+    assert epoch_counts(config, 0, None) == Counts(n_e=3000, n_b=300_000, n_theta=3000)
+    assert epoch_counts(config, 1, 2000.0) == Counts(n_e=1001, n_b=50_000, n_theta=1000)
     quick = make_config("quick", mode="autotune", xi=0.5)
-    assert epoch_counts(quick, 2000.0) == Counts(n_e=101, n_b=5000, n_theta=100)
+    assert epoch_counts(quick, 1, 2000.0) == Counts(n_e=101, n_b=5000, n_theta=100)
     fixed = make_config("paper", mode="fixed", n_e=123, n_b=4567, n_theta=89)
-    assert epoch_counts(fixed, 2000.0) == Counts(n_e=123, n_b=4567, n_theta=89)
+    assert epoch_counts(fixed, 1, 2000.0) == Counts(n_e=123, n_b=4567, n_theta=89)
 
 
 @pytest.mark.parametrize("field,value", [("xi", 0.0), ("xi", -1.0), ("n_e", 0), ("n_theta", 0), ("n_b", 0),
@@ -61,3 +64,22 @@ def test_config_rejects_out_of_range(field, value):
 def test_unknown_profile():
     with pytest.raises(ValueError, match="unknown profile"):
         make_config("huge")
+
+
+def test_a_schedule_sets_every_epochs_counts_and_survives_the_trials_json():
+    schedule = ((10, 100, 20), (20, 50, 10), (50, 200, 5))
+    config = make_config("smoke", mode="fixed", schedule=schedule)
+    assert [epoch_counts(config, epoch, 2000.0) for epoch in range(3)] == [Counts(*counts) for counts in schedule]
+    # The `config` user attribute comes back from the storage as JSON, lists for tuples.
+    assert TrainConfig.from_dict(json.loads(json.dumps(dataclasses.asdict(config)))) == config
+
+
+@pytest.mark.parametrize("overrides,message", [
+    (dict(mode="autotune"), "fixed mode only"),
+    (dict(schedule=((10, 100, 20),) * 2), "one .* per epoch, 2 for 3"),
+    (dict(schedule=((10, 100, 20), (0, 100, 20), (10, 100, 20))), r"epoch 1 has \(0, 100, 20\)"),
+    (dict(schedule=((10, 100, 20), (10, 100, 20), (10, 49, 20))), r"epoch 2 has .* one episode of 50 steps"),
+])
+def test_config_rejects_a_schedule_that_does_not_fit(overrides, message):
+    with pytest.raises(ValueError, match=message):
+        make_config("smoke", **{"mode": "fixed", "schedule": ((10, 100, 20),) * 3, **overrides})
