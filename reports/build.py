@@ -140,6 +140,7 @@ def _stat(stat, digits: int = 0) -> str:
 
 
 def totals_markdown(table: TotalsTable) -> str:
+    units = f"{table.source.profile}'s units"
     lines = [f"Mean ± std over each method's confirmation runs of the totals the harness recorded per run, in the "
              f"profile's units ({table.source.profile}: the paper's counts × {count_scale(table.source.profile):.3g}). "
              f"N_b is the buffer's capacity, the paper's 'stored transitions'; peak and mean buffer are its occupancy.",
@@ -147,8 +148,9 @@ def totals_markdown(table: TotalsTable) -> str:
              _provenance(table.source, [f"{env} — " + "; ".join(f"{label(r.method)} ({r.runs})" for r in table.rows
                                                                if r.env == env)
                                         for env in dict.fromkeys(r.env for r in table.rows)]), "",
-             "| env | method | runs | env steps | gradient updates | N_b (mean over epochs) | peak buffer (transitions) "
-             "| mean buffer (transitions) | CPU s | objective (image distance) |",
+             f"| env | method | runs | env steps ({units}) | gradient updates ({units}) | N_b (transitions, mean over "
+             f"epochs, {units}) | peak buffer (transitions) | mean buffer (transitions) | CPU s | objective (image "
+             f"distance ‖x_T − x_g‖₂, lower is better) |",
              "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     lines += [f"| {r.env} | {label(r.method)} | {r.runs} | {_stat(r.env_steps)} | {_stat(r.grad_updates)} | "
               f"{_stat(r.capacity)} | {_stat(r.peak_buffer)} | {_stat(r.mean_buffer)} | {_stat(r.cpu_s, 1)} | "
@@ -273,8 +275,8 @@ def selected_markdown(table: SelectedTable) -> str:
     lines = ["Each env's best COMPLETE trial of its two TPE studies (N_e, N_b, N_θ in the paper's units), next to "
              "the values the paper's Optuna selected (Sec. V-B).", "",
              _provenance(table.source, []), "",
-             "| env | ξ | ξ paper | N_e | N_e paper | N_b | N_b paper | N_θ | N_θ paper | trials fixed / ξ "
-             "| best objective fixed / ξ |",
+             "| env | ξ | ξ paper | N_e (paper units) | N_e paper | N_b (paper units) | N_b paper | N_θ (paper units) "
+             "| N_θ paper | trials fixed / ξ | best objective fixed / ξ (image distance, lower is better) |",
              "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for row in table.rows:
         objective = " / ".join("–" if b is None else f"{b.value:.3f}" for b in (row.fixed, row.autotune))
@@ -451,6 +453,9 @@ def build(dbs: list[str], profile: str, out: Path, urls: list[str] = ()) -> list
     catalog = open_catalog(dbs, urls)
     if (dbs or urls) and not catalog.read:
         raise ValueError(f"no DB could be read: {catalog.problems[0]}".replace("`", ""))
+    if catalog.read and profile not in catalog.profiles:
+        held = ", ".join(catalog.profiles) or "none"
+        raise ValueError(f"the DBs hold no study at profile {profile}; their profiles: {held} (pass --profile)")
     (out / "figures").mkdir(parents=True, exist_ok=True)
     # A figure not drawn this time must not linger from an earlier run. The earlier REPORT.md links
     # every file that run wrote; anything else in figures/ is the user's.

@@ -35,7 +35,8 @@ class StudyRef:
     storage: RDBStorage = field(repr=False, compare=False)
     """the open storage"""
     artifacts: Path = field(repr=False, compare=False)
-    """the folder of the study's artifact store, as stored with it, else next to the DB (it may not exist)"""
+    """the folder of the study's artifact store: next to a SQLite file where one is, else as stored with the study,
+    else next to the DB (it may not exist)"""
     user_attrs: Mapping = field(repr=False, compare=False)
     """the study's user attributes"""
 
@@ -57,7 +58,7 @@ class StudyRef:
 
     @property
     def profile(self) -> str | None:
-        for attrs in (self.plan, self.elbo):
+        for attrs in (self.plan, self.elbo, self.regime):
             if attrs is not None:
                 return attrs.get("profile")
         return None
@@ -130,7 +131,9 @@ def open_catalog(dbs: Sequence[str], urls: Sequence[str] = ()) -> Catalog:
             if any(s.name == summary.study_name for s in studies):
                 problems.append(f"study `{summary.study_name}` is in more than one DB; `{shown}`'s copy was left out")
                 continue
-            artifacts = Path(summary.user_attrs.get(ARTIFACTS_ATTR, target.artifacts))
+            # a SQLite file moved with its artifacts (results/quick -> results/quick-v1) finds them next to it
+            beside = db is not None and target.artifacts.is_dir()
+            artifacts = target.artifacts if beside else Path(summary.user_attrs.get(ARTIFACTS_ATTR, target.artifacts))
             studies.append(StudyRef(summary.study_name, shown, storage, artifacts, summary.user_attrs))
     return Catalog(tuple(studies), tuple(problems), tuple(read))
 

@@ -18,21 +18,13 @@ from matplotlib.lines import Line2D  # noqa: E402
 from optuna.visualization import matplotlib as optuna_plots  # noqa: E402
 
 from harness.definition import PBT_METHOD  # noqa: E402
-from reports.gather import BandFigure, CoverageFigure, Panel, ParetoFigure, ScheduleFigure  # noqa: E402
+from reports.gather import DISTANCE_UNITS, BandFigure, CoverageFigure, ParetoFigure, ScheduleFigure  # noqa: E402
 from reports.style import color, label, linestyle  # noqa: E402
 
 PANEL_SIZE = (4.6, 3.4)
 """inches per panel"""
 MIN_WIDTH = 9.0
 """inches: room for the title and a legend under a figure of one or two panels"""
-
-
-def _runs_note(panel: Panel) -> str:
-    runs = sorted({b.runs for b in panel.bands})
-    if not runs:
-        return ""
-    counts = f"{runs[0]}" if len(runs) == 1 else f"{runs[0]}–{runs[-1]}"
-    return f"{counts} run{'s' if runs[-1] > 1 else ''} per curve"
 
 
 def _grid(n: int, ncols: int, panel_size=PANEL_SIZE) -> tuple[Figure, np.ndarray]:
@@ -44,22 +36,48 @@ def _grid(n: int, ncols: int, panel_size=PANEL_SIZE) -> tuple[Figure, np.ndarray
     return fig, axes.flat[:n]
 
 
+def _entry(band) -> str:
+    """A curve's legend text: its label and the runs behind it."""
+    return f"{label(band.key)} (n={band.runs})"
+
+
+def _plot_band(ax, band, log: bool) -> Line2D:
+    """The curve and its band (mean ± std, or geometric on a log axis so the band stays on it)."""
+    centre, low, high = band.spread(log)
+    (line,) = ax.plot(band.x, centre, color=color(band.key), lw=1.6, label=_entry(band), **linestyle(band.key))
+    ax.fill_between(band.x, low, high, color=line.get_color(), alpha=0.2, lw=0)
+    return line
+
+
+def _shared_keys(panels) -> list[str] | None:
+    """The keys of one legend for all panels, each after the key it follows in its panel (PBT's, in one env's
+    panel only, after the best fixed counts); None where a key is not drawn alike in every panel (no fixed
+    colour, or other run counts), which then needs a legend in each panel."""
+    order: list[str] = []
+    entries: dict[str, set[str]] = {}
+    for panel in panels:
+        at = -1
+        for band in panel.bands:
+            entries.setdefault(band.key, set()).add(_entry(band))
+            if band.key in order:
+                at = order.index(band.key)
+            else:
+                at += 1
+                order.insert(at, band.key)
+    alike = all(len(e) == 1 and color(k) is not None for k, e in entries.items())
+    return order if alike else None
+
+
 def draw_bands(data: BandFigure) -> Figure:
     fig, axes = _grid(len(data.panels), data.ncols)
-    # One legend under the figure when every panel shows the same curves, else one in each panel.
-    keyed = [p for p in data.panels if p.legend]
-    shared = len({tuple(b.key for b in p.bands) for p in keyed}) == 1
+    shared = _shared_keys([p for p in data.panels if p.legend])
     handles: dict[str, Line2D] = {}
     for ax, panel in zip(axes, data.panels):
         for band in panel.bands:
-            mean, std = np.asarray(band.mean), np.asarray(band.std)
             if panel.legend:
-                (line,) = ax.plot(band.x, mean, color=color(band.key), ls=linestyle(band.key), lw=1.6,
-                                  label=label(band.key))
-                ax.fill_between(band.x, mean - std, mean + std, color=line.get_color(), alpha=0.2, lw=0)
-                handles.setdefault(band.key, line)
+                handles.setdefault(band.key, _plot_band(ax, band, panel.log))
             else:
-                ax.step(band.x, mean, where="mid", color="0.3", lw=1.6)
+                ax.step(band.x, band.mean, where="mid", color="0.3", lw=1.6)
         for epoch, name in data.switches:
             ax.axvline(epoch, color="0.4", ls="--", lw=1)
             ax.annotate(name, (epoch, 1), xycoords=("data", "axes fraction"), xytext=(3, -3),
@@ -67,15 +85,15 @@ def draw_bands(data: BandFigure) -> Figure:
                         bbox=dict(boxstyle="square,pad=0.1", fc="white", ec="none", alpha=0.8))
         if panel.log:
             ax.set_yscale("log")
-        note = _runs_note(panel) if panel.legend else ""
-        ax.set_title(panel.title + (f"\n({note})" if note else ""), fontsize=10)
+        ax.set_title(panel.title, fontsize=10)
         ax.set_xlabel(data.xlabel)
-        ax.set_ylabel(panel.ylabel)
+        ax.set_ylabel(panel.ylabel, fontsize=9)
         ax.grid(alpha=0.3)
         ax.xaxis.get_major_locator().set_params(integer=True)
-        if panel.legend and not shared:
-            ax.legend(fontsize=8)
-    _finish(fig, data.title, list(handles.values()) if shared else [], [label(k) for k in handles] if shared else [])
+        if panel.legend and shared is None:
+            ax.legend(fontsize=7)
+    shown = [handles[k] for k in shared] if shared else []
+    _finish(fig, data.title, shown, [h.get_label() for h in shown])
     return fig
 
 
@@ -86,21 +104,16 @@ def draw_schedules(data: ScheduleFigure) -> Figure:
     for ax, panel in zip(axes, data.panels):
         for x, counts in panel.members:
             (line,) = ax.step(x, counts, where="mid", color=color(PBT_METHOD), lw=0.9, alpha=0.6)
-            handles.setdefault(PBT_METHOD, line)
+            handles.setdefault(f"{label(PBT_METHOD)} (n={len(panel.members)} members)", line)
         if panel.autotune is not None:
-            band = panel.autotune
-            mean, std = np.asarray(band.mean), np.asarray(band.std)
-            (line,) = ax.plot(band.x, mean, color=color(band.key), lw=1.8)
-            ax.fill_between(band.x, mean - std, mean + std, color=line.get_color(), alpha=0.2, lw=0)
-            handles.setdefault(band.key, line)
+            handles.setdefault(_entry(panel.autotune), _plot_band(ax, panel.autotune, log=True))
         ax.set_yscale("log")
-        runs = f"{len(panel.members)} members" + (f", {panel.autotune.runs} auto-tuning runs" if panel.autotune else "")
-        ax.set_title(f"{panel.title}\n({runs})", fontsize=10)
+        ax.set_title(panel.title, fontsize=10)
         ax.set_xlabel("epoch")
-        ax.set_ylabel(panel.ylabel)
+        ax.set_ylabel(panel.ylabel, fontsize=9)
         ax.grid(alpha=0.3)
         ax.xaxis.get_major_locator().set_params(integer=True)
-    _finish(fig, data.title, list(handles.values()), [label(k) for k in handles])
+    _finish(fig, data.title, list(handles.values()), list(handles))
     return fig
 
 
@@ -148,6 +161,7 @@ def draw_pareto(data: ParetoFigure) -> Figure:
     best distance reachable at each cost), the confirmation methods as points with std bars both ways."""
     fig, axes = _grid(len(data.panels), min(2, len(data.panels)), panel_size=(6.4, 4.8))
     handles: dict[str, object] = {}
+    markers: dict[str, tuple[object, set[int]]] = {}  # a method's errorbar, and its runs in each panel
     for ax, panel in zip(axes, data.panels):
         for front in panel.fronts:
             c = color(front.key)
@@ -159,7 +173,7 @@ def draw_pareto(data: ParetoFigure) -> Figure:
         for marker in panel.markers:
             bars = ax.errorbar(marker.cost.mean, marker.distance.mean, xerr=marker.cost.std, yerr=marker.distance.std,
                                fmt="D", ms=6, color=color(marker.key), mec="black", mew=0.6, capsize=3, lw=1)
-            handles.setdefault(f"{label(marker.key)} (confirmation runs)", bars)
+            markers.setdefault(marker.key, (bars, set()))[1].add(marker.runs)
         ax.set_xscale("log")  # fixed counts span 100 to 6000 per epoch, each
         trials = "\n".join(f"{label(f.key)}: {len(f.trials)}/{f.budget} trials, {len(f.front)} on the front"
                             for f in panel.fronts)
@@ -167,6 +181,9 @@ def draw_pareto(data: ParetoFigure) -> Figure:
         ax.set_xlabel(panel.xlabel)
         ax.set_ylabel(panel.ylabel)
         ax.grid(alpha=0.3, which="both")
+    for key, (bars, runs) in markers.items():
+        n = f"{min(runs)}" if len(runs) == 1 else f"{min(runs)}–{max(runs)}"
+        handles[f"{label(key)} (confirmation runs, n={n})"] = bars
     handles["every trial (faint)"] = Line2D([], [], color="0.5", alpha=0.4, marker="o", ls="", ms=5)
     _finish(fig, data.title, list(handles.values()), list(handles))
     return fig
@@ -188,7 +205,7 @@ def _optuna_figure(plot, study: optuna.Study, title: str, size: tuple[float, flo
 
 def draw_history(study: optuna.Study) -> Figure:
     ax = _optuna_figure(optuna_plots.plot_optimization_history, study, "optimization history", (7, 4.2))
-    ax.set_ylabel("objective: eval image distance")
+    ax.set_ylabel(f"objective: eval image distance, lower is better\n({DISTANCE_UNITS})", fontsize=9)
     ax.xaxis.get_major_locator().set_params(integer=True)
     return ax.figure
 

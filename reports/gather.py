@@ -21,6 +21,7 @@ from harness.objective import OBJECTIVES, cost_value
 from harness.plan import DISTANCE_ONLY
 from reports.catalog import Catalog, Run, StudyRef, complete_runs, load_trajectories
 from rig.envs import CURRICULA, ENV_IDS
+from rig.vae import IMAGE_SHAPE
 from studies import load
 
 PAPER_ENVS = ("push", "multipush", "nowall", "multiwall")
@@ -31,6 +32,9 @@ METHODS = (OPTUNA_BEST["autotune"], OPTUNA_BEST["fixed"], PBT_BEST, PBT_METHOD, 
 population (beyond the paper)"""
 COVERAGE_FRACTIONS = (0.4, 0.8)
 """the paper's coverage epochs, 20 and 40 of 50, as fractions of a run"""
+DISTANCE_UNITS = f"‖x_T − x_g‖₂ over {int(np.prod(IMAGE_SHAPE))} values in [0, 1]"
+"""what an image distance is measured in, for every axis that shows one (with "lower is better")"""
+DISTANCE_LABEL = f"eval image distance to goal, lower is better\n({DISTANCE_UNITS})"
 
 
 class MissingData(Exception):
@@ -62,6 +66,16 @@ class Band:
     """each run's curve, in the order of `seeds`"""
     seeds: tuple[int | None, ...] = ()
     """each run's seed"""
+
+    def spread(self, log: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The drawn line and its band's lower and upper edges: mean ∓ std, or for a log axis the geometric
+        mean ÷ × the geometric std (ddof 1), which stays positive where mean − std would not."""
+        if not log:
+            mean, std = np.asarray(self.mean), np.asarray(self.std)
+            return mean, mean - std, mean + std
+        logs = np.log(np.asarray(self.values, dtype=float))
+        centre, spread = logs.mean(axis=0), _sample_std(logs)
+        return np.exp(centre), np.exp(centre - spread), np.exp(centre + spread)
 
 
 @dataclass(frozen=True)
@@ -338,7 +352,7 @@ def is_robot(env: str) -> bool:
 def gather_comparison(catalog: Catalog, profile: str) -> BandFigure:
     """Paper Fig. ablation: eval image distance per method, one panel per env (confirmation runs)."""
     found, notes = _confirm_runs(catalog, profile, ("image_distance",))
-    panels = tuple(Panel(env, "eval image distance to goal", tuple(band(m, rs, "image_distance")
+    panels = tuple(Panel(env, DISTANCE_LABEL, tuple(band(m, rs, "image_distance")
                                                                 for m, rs in by_method(runs).items()))
                    for env, (_, runs) in found.items())
     return BandFigure("Evaluation image distance: Optuna with and without auto-tuning, and limited baselines",
@@ -349,11 +363,17 @@ COUNT_SERIES = (("n_e", "N_e", "env steps / epoch"), ("n_b", "N_b", "buffer capa
                 ("n_theta", "N_θ", "gradient updates / epoch"))
 
 
+def count_label(what: str, profile: str) -> str:
+    """A count's axis label, in the profile's units (the paper's × count_scale)."""
+    return f"{what}\n({profile}'s counts: the paper's × {count_scale(profile):.3g})"
+
+
 def gather_counts(catalog: Catalog, profile: str) -> BandFigure:
     """N_e, N_b and N_theta each method used over the epochs, one row of three panels per env."""
     keys = tuple(k for k, _, _ in COUNT_SERIES)
     found, notes = _confirm_runs(catalog, profile, keys)
-    panels = tuple(Panel(f"{env}: {name}", ylabel, tuple(band(m, rs, key) for m, rs in by_method(runs).items()),
+    panels = tuple(Panel(f"{env}: {name}", count_label(ylabel, profile),
+                         tuple(band(m, rs, key) for m, rs in by_method(runs).items()),
                          log=True)
                    for env, (_, runs) in found.items() for key, name, ylabel in COUNT_SERIES)
     return BandFigure(f"N_e, N_b and N_θ per epoch at profile {profile} (the paper's counts × {count_scale(profile):.3g})",
@@ -402,7 +422,7 @@ def gather_schedules(catalog: Catalog, profile: str) -> ScheduleFigure:
             notes.append(f"{env}: no auto-tuning confirmation run to draw beside PBT")
         for key, name, ylabel in COUNT_SERIES:
             panels.append(SchedulePanel(
-                f"{env}: {name}", ylabel,
+                f"{env}: {name}", count_label(ylabel, profile),
                 tuple((tuple(map(int, m.series["epoch"])), tuple(map(float, m.series[key]))) for m in members),
                 band(autotune[0].method, autotune, key) if autotune else None))
     if not panels:
@@ -500,8 +520,8 @@ def gather_pareto(catalog: Catalog, profile: str) -> ParetoFigure:
                                        _stat([cost_value(objective, r.cost, profile) for r in rs]))
                                 for m, rs in by_method(tuple(r for r in runs if r.cost)).items())
             panels.append(ParetoPanel(env, objective, cost_axis(objective, profile),
-                                      f"{OBJECTIVES['distance']}\n(mean eval image distance, last "
-                                      f"{env_refs[0].plan['objective_epochs']} epochs)",
+                                      f"{OBJECTIVES['distance']}: mean eval image distance, last "
+                                      f"{env_refs[0].plan['objective_epochs']} epochs\n({DISTANCE_UNITS}; lower is better)",
                                       tuple(fronts), markers))
     if not panels:
         raise MissingData("; ".join(notes))
@@ -567,9 +587,10 @@ def gather_curriculum(catalog: Catalog, profile: str, curriculum: str) -> BandFi
                      if i == 0 or stages[i] != stages[i - 1])
     groups = by_method(runs)
     panels = tuple(Panel(title, label, tuple(band(m, rs, key) for m, rs in groups.items()))
-                   for key, title, label in (("n_e", "N_e (= N_θ under auto-tuning)", "env steps / epoch"),
-                                             ("n_b", "N_b", "buffer capacity (transitions)"),
-                                             ("image_distance", "performance", "eval image distance to goal")))
+                   for key, title, label in (("n_e", "N_e (= N_θ under auto-tuning)",
+                                              count_label("env steps / epoch", profile)),
+                                             ("n_b", "N_b", count_label("buffer capacity (transitions)", profile)),
+                                             ("image_distance", "performance", DISTANCE_LABEL)))
     return BandFigure(f"{curriculum}: " + " → ".join(f"{name} (epoch {e})" for e, name in switches),
                       panels, ncols=3, source=_source(profile, [ref]), switches=switches[1:])
 

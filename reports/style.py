@@ -35,13 +35,13 @@ COLORS: dict[str, str] = {
 }
 
 
-LINESTYLES: dict[str, object] = {
-    # The limited baselines share counts with each other and with the best fixed values; dashes keep
-    # a curve visible under another.
-    "limited-exploration": (0, (5, 2)),
-    "limited-buffer": (0, (1, 1.5)),
-    "limited-updates": (0, (5, 1.5, 1, 1.5)),
-    PBT_BEST: (0, (3, 1.5)),  # in the colour of PBT's population, whose best schedule it replays
+LINESTYLES: dict[str, dict] = {
+    # The limited baselines share counts with each other, with the best fixed values and with auto-tuning's
+    # clips: dashes, and markers on alternating epochs (offset per baseline), keep a curve visible under another.
+    "limited-exploration": dict(ls=(0, (5, 2)), marker="o", markevery=(0, 3)),
+    "limited-buffer": dict(ls=(0, (1, 1.5)), marker="s", markevery=(1, 3)),
+    "limited-updates": dict(ls=(0, (5, 1.5, 1, 1.5)), marker="^", markevery=(2, 3)),
+    PBT_BEST: dict(ls=(0, (3, 1.5))),  # in the colour of PBT's population, whose best schedule it replays
 }
 
 
@@ -55,5 +55,6 @@ def color(key: str) -> str | None:
     return COLORS.get(key)
 
 
-def linestyle(key: str) -> object:
-    return LINESTYLES.get(key, "-")
+def linestyle(key: str) -> dict:
+    """The key's line style, markers included, as keyword arguments of Axes.plot."""
+    return {"ms": 4, **LINESTYLES[key]} if key in LINESTYLES else {"ls": "-"}
