@@ -520,8 +520,8 @@ def gather_pareto(catalog: Catalog, profile: str) -> ParetoFigure:
                                        _stat([cost_value(objective, r.cost, profile) for r in rs]))
                                 for m, rs in by_method(tuple(r for r in runs if r.cost)).items())
             panels.append(ParetoPanel(env, objective, cost_axis(objective, profile),
-                                      f"{OBJECTIVES['distance']}: mean eval image distance, last "
-                                      f"{env_refs[0].plan['objective_epochs']} epochs\n({DISTANCE_UNITS}; lower is better)",
+                                      f"{OBJECTIVES['distance']}, lower is better\n(mean eval image distance, last "
+                                      f"{env_refs[0].plan['objective_epochs']} epochs;\n{DISTANCE_UNITS})",
                                       tuple(fronts), markers))
     if not panels:
         raise MissingData("; ".join(notes))

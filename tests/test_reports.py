@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import re
+import shutil
 import sqlite3
 import subprocess
 import sys
@@ -109,6 +110,13 @@ def test_catalog_finds_every_study_and_names_unreadable_dbs(dbs, tmp_path):
     assert {s.name for s in found.studies} == {"nowall-fixed-smoke", "nowall-autotune-smoke", "nowall-confirm-smoke"}
     assert len(found.problems) == 2 and all("was not read" in p for p in found.problems)
     assert found.profiles == ("smoke",)
+
+
+def test_a_db_moved_with_its_artifacts_finds_them_beside_it(dbs, tmp_path):
+    moved = tmp_path / "nowall.db"
+    shutil.copy(dbs["nowall"], moved)
+    shutil.copytree(f"{dbs['nowall']}-artifacts", tmp_path / "nowall.db-artifacts")
+    assert {s.artifacts for s in open_catalog([str(moved)]).studies} == {tmp_path / "nowall.db-artifacts"}
 
 
 # --- gatherers against the stored trials ------------------------------------------------------------
@@ -316,34 +324,56 @@ def test_a_confirmation_study_short_of_its_plan_is_named_and_its_claims_are_on_t
     assert "planned runs" not in claims["C3"].missing  # nowall's confirmation ran all of its plan
 
 
+DISTANCE_AXIS = "eval image distance to goal, lower is better\n(‖x_T − x_g‖₂ over 6912 values in [0, 1])"
+SMOKE_COUNTS = "\n(smoke's counts: the paper's × 0.0167)"
+
+
 def test_band_figures_have_their_panels_labels_and_legends(catalog):
-    labels = [label(m) for m in METHODS]
+    labels = [f"{label(m)} (n={SEEDS})" for m in METHODS]
     fig = draw_bands(gather.gather_comparison(catalog, PROFILE))
     assert len(fig.axes) == 1 and legend_texts(fig) == labels
-    assert (fig.axes[0].get_xlabel(), fig.axes[0].get_ylabel()) == ("epoch", "eval image distance to goal")
+    assert (fig.axes[0].get_xlabel(), fig.axes[0].get_ylabel()) == ("epoch", DISTANCE_AXIS)
 
     fig = draw_bands(gather.gather_counts(catalog, PROFILE))
     assert len(fig.axes) == 3 and legend_texts(fig) == labels
-    assert [ax.get_ylabel() for ax in fig.axes] == ["env steps / epoch", "buffer capacity (transitions)",
-                                                    "gradient updates / epoch"]
+    assert [ax.get_ylabel() for ax in fig.axes] == [f"env steps / epoch{SMOKE_COUNTS}",
+                                                    f"buffer capacity (transitions){SMOKE_COUNTS}",
+                                                    f"gradient updates / epoch{SMOKE_COUNTS}"]
     assert all(ax.get_yscale() == "log" for ax in fig.axes)
+    # the limited baselines: markers on staggered epochs, so that equal counts both show
+    lines = {line.get_label(): line for line in fig.axes[0].lines}
+    baselines = [lines[f"{label(b.name)} (n={SEEDS})"] for b in LIMITED_BASELINES]
+    assert len({line.get_marker() for line in baselines}) == 3
+    assert len({line.get_markevery() for line in baselines}) == 3
 
     fig = draw_bands(gather.gather_curriculum(catalog, PROFILE, "nav-curriculum"))
-    assert len(fig.axes) == 3 and legend_texts(fig) == [label("given-xi"), label("given-fixed")]
-    assert fig.axes[2].get_ylabel() == "eval image distance to goal"
+    assert len(fig.axes) == 3 and legend_texts(fig) == [f"{label('given-xi')} (n={SEEDS})",
+                                                        f"{label('given-fixed')} (n={SEEDS})"]
+    assert fig.axes[2].get_ylabel() == DISTANCE_AXIS
     switch_labels = {t.get_text() for t in fig.axes[0].texts}
     assert switch_labels == {"multiwall", "multicolor"}
 
     (classes,) = gather.gather_elbo_classes(catalog, PROFILE)
     fig = draw_bands(classes)
-    assert len(fig.axes) == 4 and legend_texts(fig) == ["β=5, z=4", "β=1, z=4", "β=1, z=2"]
+    assert len(fig.axes) == 4 and legend_texts(fig) == [f"{k} (n={len(e1.PROFILES[PROFILE].seeds)})"
+                                                        for k in ("β=5, z=4", "β=1, z=4", "β=1, z=2")]
     assert [ax.get_ylabel() for ax in fig.axes] == ["classes", "−β-ELBO", "KL[q(z|x) ‖ p(z)]", "−log p(x|z) (SSE)"]
 
     fig = draw_bands(gather.gather_elbo_robot(catalog, PROFILE))
     assert len(fig.axes) == 2 and all(ax.get_xlabel() == "VAE epoch" for ax in fig.axes)
     # different conditions per panel: a legend in each panel
     assert [[t.get_text() for t in ax.get_legend().get_texts()] for ax in fig.axes] == [
-        [gather.robot_key(v, x) for x in xs] for v, xs in e1.ROBOT_VARIABLES.items()]
+        [f"{gather.robot_key(v, x)} (n={len(e1.PROFILES[PROFILE].seeds)})" for x in xs]
+        for v, xs in e1.ROBOT_VARIABLES.items()]
+
+
+def test_a_band_on_a_log_axis_stays_positive():
+    # PBT's N_e spans 10 to 1,000 over its members: mean − std is below 0, the geometric band is not
+    band = gather.Band("pbt", (0,), (340.0,), (571.6,), 3, ((10.0,), (10.0,), (1000.0,)))
+    centre, low, high = band.spread(log=True)
+    assert centre == pytest.approx([(10 * 10 * 1000) ** (1 / 3)])
+    assert low[0] > 0 and low[0] < centre[0] < high[0] and high[0] / centre[0] == pytest.approx(centre[0] / low[0])
+    assert band.spread(log=False)[1][0] < 0
 
 
 def test_coverage_figure_has_a_panel_per_method_and_epoch(catalog):
@@ -361,10 +391,11 @@ def test_pareto_figure_has_a_panel_per_env_its_axes_in_paper_units_and_its_legen
     fig = draw_pareto(data)
     [ax] = fig.axes
     assert ax.get_xlabel() == "SAC gradient updates + env steps (paper units)\n(the smoke profile's counts / 0.0167)"
-    assert ax.get_ylabel().startswith("final image distance\n") and ax.get_xscale() == "log"
+    assert ax.get_ylabel().startswith("final image distance, lower is better\n") and ax.get_xscale() == "log"
+    assert ax.get_ylabel().endswith("‖x_T − x_g‖₂ over 6912 values in [0, 1])")
     assert ax.get_title().startswith("nowall\n")
     assert legend_texts(fig) == [f"{label('tpe-fixed')}: Pareto front", f"{label('tpe-autotune')}: Pareto front",
-                                 *(f"{label(m)} (confirmation runs)" for m in METHODS), "every trial (faint)"]
+                                 *(f"{label(m)} (confirmation runs, n={SEEDS})" for m in METHODS), "every trial (faint)"]
     assert len(ax.containers) == len(METHODS)  # an errorbar per confirmation method
     steps = [line for line in ax.lines if line.get_drawstyle() == "steps-post"]
     assert [len(line.get_xdata()) for line in steps] == [len(f.front) for f in data.panels[0].fronts]
@@ -374,6 +405,7 @@ def test_optuna_plots(dbs):
     study = optuna.load_study(study_name="nowall-fixed-smoke", storage=f"sqlite:///{dbs['nowall']}")
     ax = draw_history(study).axes[0]
     assert ax.get_title() == "nowall-fixed-smoke: optimization history" and ax.get_xlabel() == "Trial"
+    assert ax.get_ylabel() == "objective: eval image distance, lower is better\n(‖x_T − x_g‖₂ over 6912 values in [0, 1])"
     ax = draw_importances(study).axes[0]
     assert {t.get_text() for t in ax.get_yticklabels()} == {"N_e", "N_b", "N_theta"}
 
@@ -404,6 +436,9 @@ def test_python_m_reports_writes_every_file_report_md_lists(dbs, tmp_path):
                      r"`push-confirm-smoke`", report)
     assert "**Not drawn:** no confirmation study `robot-curriculum-confirm-smoke`" in report
     assert "| nowall | 0." in report  # the selected-values table has its row
+    # every table's counts say whose units they are
+    assert "| env steps (smoke's units) | gradient updates (smoke's units) |" in report
+    assert "| N_e (paper units) | N_e paper |" in report
     assert f"`{dbs['nowall-mo']}`: `nowall-fixed-mo-cost-smoke`, `nowall-autotune-mo-cost-smoke`" in report
     assert re.search(rf"\| {re.escape(label('tpe-autotune'))} \| \d+ \| \d+\.\d{{3}} \| [\d,]+ \| xi=0\.\d{{3}} \|", report)
 
@@ -418,15 +453,22 @@ def test_missing_data_leaves_notes(dbs, tmp_path):
     tables = ("Totals", "Optuna-selected", "claims", "regime")
     notes = [s for s in sections if not s.files and not any(t in s.title for t in tables)]
     assert notes and all("**Not drawn:**" in s.text and "rig-autotune" in s.text for s in notes)
-    # another profile than the DBs hold: every section a note, every claim without data, and the header
-    # says what is there
+    # no DB given: every section a note, every claim without data
     (tmp_path / "figures" / "mine.png").write_bytes(b"the user's")
-    claims, *sections = build([str(dbs["e1"])], "quick", tmp_path)
+    claims, *sections = build([], "quick", tmp_path)
     assert claims.text.count("**no data**") == 6 and "make reproduce PROFILE=quick" in claims.text
     assert all(not s.files and "**Not drawn:**" in s.text for s in sections)
-    assert "profile(s) smoke" in (tmp_path / "REPORT.md").read_text()
+    assert "No study DB was given" in (tmp_path / "REPORT.md").read_text()
     # the earlier run's figures are gone with it, and only they
     assert [p.name for p in (tmp_path / "figures").iterdir()] == ["mine.png"]
+
+
+def test_a_profile_the_dbs_do_not_hold_is_refused_naming_the_ones_they_do(dbs, tmp_path):
+    result = subprocess.run([sys.executable, "-m", "reports", "--profile", "quick", "--out", str(tmp_path),
+                             "--db", str(dbs["e1"]), str(dbs["nowall"])], capture_output=True, text=True)
+    assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert "no study at profile quick" in result.stderr and "their profiles: smoke" in result.stderr
+    assert not (tmp_path / "REPORT.md").exists()
 
 
 def test_a_rebuild_writes_the_same_figure_files(dbs, tmp_path):
@@ -548,7 +590,8 @@ def test_the_schedule_figure_draws_each_members_counts_beside_auto_tunings(pbt_d
     assert [counts for _, counts in data.panels[0].members] == [(50,) * 3, (50, 100, 100)]  # 3000 / 60, 6000 / 60
     fig = draw_schedules(data)
     assert len(fig.axes) == 3 and all(ax.get_yscale() == "log" for ax in fig.axes)
-    assert legend_texts(fig) == [label("pbt"), label("optuna-best-xi")]
+    assert legend_texts(fig) == [f"{label('pbt')} (n=2 members)", f"{label('optuna-best-xi')} (n={SEEDS})"]
+    assert [ax.get_ylabel() for ax in fig.axes][0] == "env steps / epoch\n(smoke's counts: the paper's × 0.0167)"
     with pytest.raises(gather.MissingData, match="no PBT study"):
         gather.gather_schedules(catalog, PROFILE)  # the DBs without it
     sections = build([str(pbt_db)], PROFILE, tmp_path)
