@@ -574,7 +574,7 @@ def test_pbts_best_schedule_replayed_is_a_method_of_the_comparison_and_the_total
     data = gather.gather_comparison(catalog, PROFILE)
     assert [b.key for b in data.panels[0].bands] == [*METHODS[:2], "pbt-best", "pbt", *METHODS[2:]]
     assert_band(next(b for b in data.panels[0].bands if b.key == "pbt-best"), replays, "image_distance")
-    assert label("pbt-best") in legend_texts(draw_bands(data))
+    assert f"{label('pbt-best')} (n={SEEDS})" in legend_texts(draw_bands(data))
     row = next(r for r in gather.gather_totals(catalog, PROFILE).rows if r.method == "pbt-best")
     assert row.runs == SEEDS and row.seeds == tuple(t.user_attrs["seed"] for t in replays)
 
