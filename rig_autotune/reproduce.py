@@ -160,11 +160,11 @@ def _cpu_s(trial: optuna.trial.FrozenTrial) -> float | None:
     return trial.user_attrs["cost"]["cpu_s"] if "cost" in trial.user_attrs else trial.user_attrs.get("wall_s")
 
 
-def status_line(index: int, steps: tuple[Step, ...], profile: str, workers: int) -> str:
-    """`[reproduce i/n] <step>: its trials; the plan's trials and ETA`. The ETA: each step's trials left times
-    the CPU seconds of one (the mean of its stored trials, else the profile's measured cost), over the cores
-    that the workers use."""
-    states = [progress(step, profile) for step in steps]
+def status_line(index: int, steps: tuple[Step, ...], states: list[Progress], profile: str, workers: int) -> str:
+    """`[reproduce i/n] <step>: its trials; the plan's trials and ETA`, from each step's progress (`states`:
+    read once for all the lines it serves, as reading a step's DB takes a second). The ETA: each step's
+    trials left times the CPU seconds of one (the mean of its stored trials, else the profile's measured
+    cost), over the cores that the workers use."""
     total, done = sum(s.trials for s in steps), sum(p.done for p in states)
     left = [(s.trials - p.done, statistics.mean(p.cpu_s) if p.cpu_s else s.trial_cpu_s) for s, p in zip(steps, states)]
     cores = min(workers, len(os.sched_getaffinity(0)))
@@ -180,8 +180,9 @@ def status_line(index: int, steps: tuple[Step, ...], profile: str, workers: int)
 def run(steps: tuple[Step, ...], profile: str, workers: int) -> int:
     """Runs each unfinished step in order; the first failing step's exit code, else 0."""
     for index, step in enumerate(steps):
-        print(status_line(index, steps, profile, workers), file=sys.stderr, flush=True)
-        if step.trials and progress(step, profile).done >= step.trials:
+        states = [progress(s, profile) for s in steps]  # again before each step: the last one stored trials
+        print(status_line(index, steps, states, profile, workers), file=sys.stderr, flush=True)
+        if step.trials and states[index].done >= step.trials:
             continue
         step.db.parent.mkdir(parents=True, exist_ok=True)
         started = time.perf_counter()
@@ -214,8 +215,9 @@ def main(argv: list[str] | None = None) -> None:
                  args.trials, args.seeds)
     try:
         if args.dry_run:
+            states = [progress(step, args.profile) for step in steps]
             for index in range(len(steps)):
-                print(status_line(index, steps, args.profile, args.workers))
+                print(status_line(index, steps, states, args.profile, args.workers))
                 print(f"    python -m {' '.join(steps[index].command)}")
             return
         code = run(steps, args.profile, args.workers)
