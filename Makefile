@@ -64,7 +64,7 @@ report: venv
 		$(if $(OUT),--out '$(OUT)')
 
 # Experiment E2, the Optuna studies (harness/, studies/ENV.py): ENV's TPE studies (MODE both, fixed or
-# autotune), TRIALS COMPLETE trials each (default: the definition's 40) shared by WORKERS processes, in
+# autotune), TRIALS COMPLETE (or PRUNED) trials each (default: the definition's 40) shared by WORKERS processes, in
 # DB (default ENV.db) or STORAGE (a SQLAlchemy URL, e.g. postgresql://user:pw@host/db, handed to
 # the command in its environment, so that neither make's echo nor `ps` shows a password). Reruns
 # resume and never pass the budget. `worker` joins STUDY (names, space-separated) from another machine;
@@ -76,10 +76,14 @@ report: venv
 # VAE and is refused where the clips decide most of xi's range at that L (quick and paper); FORCE=1 runs it anyway.
 # `dashboard` opens DB, else ENV's DB when ENV= is on the command line, else the *.db here written last (the
 # latest study's).
+# PRUNER=median or hyperband creates studies whose hopeless trials stop early (Optuna's pruner on each
+# epoch's image distance; PRUNED trials count towards TRIALS); the default, none, runs every trial to its
+# end, as the methods compare at equal budgets.
 MODE    := both
 OBJECTIVES :=
 BF16    :=
 FORCE   :=
+PRUNER  :=
 WORKERS := 4
 TRIALS  :=
 STORAGE :=
@@ -93,7 +97,7 @@ endif
 study: venv system-deps
 	$(VENV)/bin/rig-autotune study --env '$(ENV)' --mode '$(MODE)' --profile '$(PROFILE)' --workers '$(WORKERS)' \
 		$(if $(TRIALS),--trials '$(TRIALS)') $(if $(OBJECTIVES),--objectives '$(OBJECTIVES)') $(if $(BF16),--bf16) \
-		$(if $(FORCE),--force) $(WHERE)
+		$(if $(FORCE),--force) $(if $(PRUNER),--pruner '$(PRUNER)') $(WHERE)
 
 worker: venv system-deps
 	$(VENV)/bin/rig-autotune worker $(foreach s,$(STUDY),--study '$(s)') --workers '$(WORKERS)' $(WHERE)

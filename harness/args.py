@@ -7,6 +7,10 @@ import argparse
 import functools
 import sys
 
+STORAGE_VAR = "RIG_AUTOTUNE_STORAGE"
+"""the environment variable that hands a storage URL (and its password) to the commands and their workers
+instead of argv, where every user's `ps` would show it"""
+
 
 class OneLineParser(argparse.ArgumentParser):
     """A parser whose errors are one line under the command's name, `rig-autotune: error: ...`, the prefix

@@ -22,8 +22,9 @@ import optuna
 from tqdm import tqdm
 
 from harness import devices as worker_devices
+from harness.args import STORAGE_VAR
 from harness.plan import StudyPlan, Tally
-from harness.storage import STORAGE_VAR, StorageTarget, load_study
+from harness.storage import StorageTarget, load_study
 from rig.config import describe, make_config
 
 THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
@@ -205,7 +206,8 @@ class _Progress:
             # Remaining trials over the workers, each as long as the mean finished trial so far.
             eta = "?" if not durations else clock(sum(durations) / len(durations) * remaining / self.workers)
             best = "-" if tally.best is None else f"{tally.best:.4g}"
-            postfix = f"running {tally.running}, failed {tally.failed}, best {best}, ETA {eta}"
+            pruned = f"pruned {tally.pruned}, " if plan.pruner != "none" else ""
+            postfix = f"running {tally.running}, {pruned}failed {tally.failed}, best {best}, ETA {eta}"
             if bar.disable:
                 if self.done.get(name) != tally.done(plan):
                     print(f"{name}: {tally.done(plan)}/{plan.budget} {postfix}", file=sys.stderr)
@@ -240,7 +242,8 @@ def _summary(studies: dict[str, optuna.Study], plans: dict[str, StudyPlan]) -> b
     for name, plan in plans.items():
         study = studies[name]
         tally = _tally(study)
-        line = f"{name}: {tally.done(plan)}/{plan.budget} done, {tally.failed} failed"
+        pruned = f" ({tally.pruned} pruned)" if tally.pruned else ""
+        line = f"{name}: {tally.done(plan)}/{plan.budget} done{pruned}, {tally.failed} failed"
         if tally.best is not None and len(plan.objectives) > 1:
             line += f", Pareto front of {len(study.best_trials)} trials, best distance {tally.best:.4g}"
         elif tally.best is not None:

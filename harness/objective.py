@@ -3,7 +3,7 @@
 The objective is the mean evaluation image distance over the last `objective_epochs` (3) epochs: with
 few evaluation episodes per epoch (10 in the paper, 5 in quick) the last epoch alone is noisy, and a
 short window still measures where training ended rather than how fast it got there. A multi-objective
-study (its plan's `objectives`, see OBJECTIVES) also minimises what the run cost.
+study (its plan's `objectives`, see harness.choices.OBJECTIVES) also minimises what the run cost.
 
 Each trial records (user attributes): method, mode, seed, config (the resolved TrainConfig),
 elbo_convention (the units of its -ELBO), worker (host:pid), pretrain (the ElboTerms of its pretrained
@@ -40,16 +40,6 @@ from rig.pretrain_cache import PretrainCache
 from rig.trainer import EpochStats, epochs_of, train
 
 TRAJECTORIES = "trajectories.npz"
-OBJECTIVES: dict[str, str] = {
-    "distance": "final image distance",
-    "cost": "SAC gradient updates + env steps (paper units)",
-    "cpu": "CPU seconds",
-}
-"""the objectives a study may minimise, with their names as the study stores them (metric names, which
-optuna-dashboard shows): the mean eval image distance over the last epochs; the run's gradient updates
-plus exploration env steps (warm-up and evaluation steps excluded) in the paper's units, i.e. the
-profile's counts / count_scale, as N_e, N_b and N_theta are searched; the CPU seconds of the trial's
-process (all its threads). Every one is minimised."""
 
 
 def _configure(trial: optuna.Trial, plan: StudyPlan, threads: int, device: str) -> TrainConfig:
@@ -87,14 +77,14 @@ def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifac
     trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
     trial.set_user_attr("resumed_from_epoch", resume.epochs_done if resume else 0)
     recorder = Recorder(trial, intermediate=len(plan.objectives) == 1)
-    for stats in epochs_of(resume) if resume else ():
-        recorder(stats)
     wall, cpu = time.perf_counter(), time.process_time()
 
     def save():
         recorder.save(artifacts, wall_s=time.perf_counter() - wall, cpu_s=time.process_time() - cpu)
 
     try:
+        for stats in epochs_of(resume) if resume else ():  # the pruner may stop a retry on its earlier epochs
+            recorder(stats)
         result = train(config, recorder, pretrain_cache, checkpoint, resume)
     except Exception:  # pruned, NaN, out of memory, ...: the epochs done are kept; the worker records why
         save()
@@ -120,17 +110,6 @@ def cost_value(name: str, cost: dict, profile: str) -> float:
     if name == "cost":
         return (cost["grad_updates"] + cost["env_steps"]) / count_scale(profile)
     return float(cost["cpu_s"])
-
-
-def parse_objectives(text: str) -> tuple[str, ...]:
-    """`distance`, or `distance,cost` / `distance,cpu` (a multi-objective study); ValueError otherwise.
-    The distance comes first: confirm, the progress lines and the reports read it as values[0]."""
-    names = tuple(name.strip() for name in text.split(","))
-    costs = [name for name in OBJECTIVES if name != "distance"]
-    if names[0] != "distance" or len(names) > 2 or not set(names[1:]) <= set(costs):
-        raise ValueError(f"--objectives {text!r}: choose distance, or distance and one of {', '.join(costs)} "
-                         f"(e.g. distance,cost)")
-    return names
 
 
 class Recorder:

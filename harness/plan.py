@@ -14,6 +14,7 @@ from typing import Literal
 import optuna
 from optuna.trial import TrialState
 
+from harness.choices import Pruner
 from harness.definition import Mode, StudyDefinition, scaled_epochs
 
 Kind = Literal["tpe", "confirm", "pbt"]
@@ -57,7 +58,7 @@ class StudyPlan:
     heartbeat_s: int
     """heartbeat interval of running trials; a trial silent for 3x this long is failed and retried"""
     objectives: tuple[str, ...] = DISTANCE_ONLY
-    """what the trials minimise (harness.objective.OBJECTIVES), the image distance first; more than one:
+    """what the trials minimise (harness.choices.OBJECTIVES), the image distance first; more than one:
     a multi-objective study, whose best trials are a Pareto front"""
     vae_seed: int | None = None
     """tpe: every trial's VAE pretrains with this seed, one pretraining for the whole search (common random
@@ -66,15 +67,39 @@ class StudyPlan:
     bf16: bool = False
     """every trial runs the SAC's and the VAE's hidden layers in bfloat16 (rig.precision), so every worker's
     device must compute it natively; False (float32) in every plan stored before the field existed"""
+    pruner: Pruner = "none"
+    """which pruner may stop a TPE trial after an epoch (settings: optuna_pruner); none in confirmation and PBT
+    studies, in multi-objective ones (no intermediate values) and in every plan stored before the field existed"""
 
     @classmethod
     def create(cls, definition: StudyDefinition, kind: Kind, mode: Mode | None, profile: str, budget: int,
-               heartbeat_s: int, objectives: tuple[str, ...] = DISTANCE_ONLY, bf16: bool = False) -> StudyPlan:
+               heartbeat_s: int, objectives: tuple[str, ...] = DISTANCE_ONLY, bf16: bool = False,
+               pruner: Pruner = "none") -> StudyPlan:
         return cls(kind=kind, env=definition.env, profile=profile, mode=mode, budget=budget, seed=definition.seed,
                    epochs=scaled_epochs(definition, profile), objective_epochs=definition.objective_epochs,
                    n_e=definition.n_e, n_b=definition.n_b, n_theta=definition.n_theta, xi=definition.xi,
-                   heartbeat_s=heartbeat_s, objectives=objectives, bf16=bf16,
+                   heartbeat_s=heartbeat_s, objectives=objectives, bf16=bf16, pruner=pruner,
                    vae_seed=definition.seed if kind == "tpe" else None)
+
+    def optuna_pruner(self) -> optuna.pruners.BasePruner:
+        """The pruner of the plan, on each epoch's eval image distance (step: the epoch, from 0).
+
+        median: rl-baselines3-zoo's settings for its default pruner. No trial is pruned before 10 are COMPLETE
+        (TPE's random start-up trials, so the median is the search space's, not of TPE's own picks), nor before
+        a third of the epochs (epoch 5 of quick's 15): the first epochs say little of where a run ends, which
+        the objective (the mean of the last 3 epochs) measures. After that a trial stops once its best epoch so
+        far is worse than the median of the COMPLETE trials' distances at the same epoch; the best epoch, not
+        the last, as one epoch's distance (5 eval episodes at quick) is noisy.
+
+        hyperband: resources are epochs, max_resource the plan's epochs, min_resource a fifth of them (3 of
+        quick's 15, as many epochs as the objective averages), reduction factor 3 (Optuna's default). At quick
+        that is two brackets: one compares trials at epochs 3 and 9, the other at epoch 9 only, each keeping
+        the best third."""
+        if self.pruner == "median":
+            return optuna.pruners.MedianPruner(n_startup_trials=10, n_warmup_steps=self.epochs // 3)
+        if self.pruner == "hyperband":
+            return optuna.pruners.HyperbandPruner(min_resource=max(1, self.epochs // 5), max_resource=self.epochs)
+        return optuna.pruners.NopPruner()
 
     @property
     def grace_period_s(self) -> int:
@@ -91,6 +116,7 @@ class StudyPlan:
         values.setdefault("objectives", DISTANCE_ONLY)
         values.setdefault("bf16", False)
         values.setdefault("vae_seed", None)
+        values.setdefault("pruner", "none")
         for name in ("n_e", "n_b", "n_theta", "xi", "objectives"):  # the storage gives JSON lists back
             values[name] = tuple(values[name])
         return cls(**values)
@@ -112,10 +138,16 @@ def study_name(env: str, mode_or_confirm: str, profile: str, objectives: tuple[s
 
 @dataclass(frozen=True)
 class Tally:
-    """A study's trials by state; `finished` and `has_room` apply the plan's budget rule."""
+    """A study's trials by state; `finished` and `has_room` apply the plan's budget rule.
+
+    A TPE study's budget counts its COMPLETE and its PRUNED trials, as `study.optimize(n_trials=...)`
+    counts every trial it ran: a pruned trial was sampled, trained and judged, and TPE learns from it. So a
+    pruned study of 40 trials tries as many points as an unpruned one, at less cost."""
 
     complete: int
     """COMPLETE trials"""
+    pruned: int
+    """PRUNED trials: stopped after an epoch by the plan's pruner (only TPE studies have one)"""
     running: int
     """RUNNING trials (a dead worker's included until the heartbeat fails them)"""
     waiting: int
@@ -133,22 +165,23 @@ class Tally:
             return sum(t.state == state for t in trials)
 
         values = [t.values[0] for t in trials if t.state == TrialState.COMPLETE]
-        return cls(complete=count(TrialState.COMPLETE), running=count(TrialState.RUNNING),
-                   waiting=count(TrialState.WAITING), failed=count(TrialState.FAIL),
+        return cls(complete=count(TrialState.COMPLETE), pruned=count(TrialState.PRUNED),
+                   running=count(TrialState.RUNNING), waiting=count(TrialState.WAITING),
+                   failed=count(TrialState.FAIL),
                    errors=sum(t.state == TrialState.FAIL and "error" in t.user_attrs for t in trials),
                    best=min(values) if values else None)
 
     def done(self, plan: StudyPlan) -> int:
         """Trials that count towards the budget."""
-        return self.complete if plan.kind == "tpe" else self.complete + self.errors
+        return self.complete + self.pruned if plan.kind == "tpe" else self.complete + self.errors
 
     def has_room(self, plan: StudyPlan) -> bool:
         if plan.kind != "tpe":  # planned runs only; a PBT study has none, so a worker that joins it ends
             return self.waiting > 0
         # Every trial failing by an exception means the settings are broken; stop rather than loop.
-        return self.complete + self.running < plan.budget and self.errors < plan.budget
+        return self.done(plan) + self.running < plan.budget and self.errors < plan.budget
 
     def finished(self, plan: StudyPlan) -> bool:
         if plan.kind != "tpe":
             return self.waiting == 0 and self.running == 0
-        return self.complete >= plan.budget or self.errors >= plan.budget
+        return self.done(plan) >= plan.budget or self.errors >= plan.budget

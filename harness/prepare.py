@@ -21,9 +21,9 @@ import sys
 import optuna
 from optuna.trial import TrialState
 
+from harness.choices import OBJECTIVES, Pruner
 from harness.definition import (GIVEN, OPTUNA_BEST, PBT_BEST, PBT_METHOD, Counts, Mode, StudyDefinition, count_scale,
                                 scaled_epochs)
-from harness.objective import OBJECTIVES
 from harness.plan import DISTANCE_ONLY, PLAN_ATTR, StudyPlan, Tally, study_name
 from harness.storage import StorageTarget, load_study
 from rig.config import REGIME_PROFILES, make_config
@@ -31,10 +31,11 @@ from rig.config import REGIME_PROFILES, make_config
 
 def prepare_tpe(target: StorageTarget, definition: StudyDefinition, modes: list[Mode], profile: str,
                 budget: int, heartbeat_s: int, objectives: tuple[str, ...] = DISTANCE_ONLY,
-                bf16: bool = False) -> list[str]:
-    """The TPE studies' names; each is created once, with its plan. A rerun may change only the budget."""
+                bf16: bool = False, pruner: Pruner = "none") -> list[str]:
+    """The TPE studies' names; each is created once, with its plan. A rerun may change only the budget.
+    `pruner`: none for multi-objective studies (harness.choices.check_pruner)."""
     plans = {study_name(definition.env, mode, profile, objectives):
-             StudyPlan.create(definition, "tpe", mode, profile, budget, heartbeat_s, objectives, bf16=bf16)
+             StudyPlan.create(definition, "tpe", mode, profile, budget, heartbeat_s, objectives, bf16, pruner)
              for mode in modes}
     storage = target.open()
     with target.lock().held():
@@ -149,8 +150,8 @@ def _best_params(storage, name: str, definition: StudyDefinition, profile: str) 
         raise ValueError(f"no study {name} yet; run `rig-autotune study --env {definition.env} --profile {profile}` first")
     study = load_study(storage, name)
     plan, tally = StudyPlan.from_study(study), Tally.of(study.get_trials(deepcopy=False))
-    if tally.complete < plan.budget:
-        raise ValueError(f"study {name} has {tally.complete}/{plan.budget} COMPLETE trials; finish it first "
+    if tally.done(plan) < plan.budget:
+        raise ValueError(f"study {name} has {tally.done(plan)}/{plan.budget} trials done; finish it first "
                          f"(rerun `rig-autotune study --env {definition.env} --profile {profile}`)")
     return study.best_trial.params
 

@@ -15,7 +15,7 @@ import warnings
 from contextlib import closing, contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
+from typing import TYPE_CHECKING, Iterator
 
 import optuna
 import sqlalchemy
@@ -23,7 +23,8 @@ from optuna.artifacts import FileSystemArtifactStore
 from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
 from optuna.storages._rdb.models import BaseModel as _OptunaTables
 
-from rig.pretrain_cache import PretrainCache
+if TYPE_CHECKING:  # torch: imported by the workers that train, not by every command that opens a storage
+    from rig.pretrain_cache import PretrainCache
 
 SQLITE_TIMEOUT_S = 60
 """how long a SQLite writer waits for another one (the busy timeout); a storage write takes milliseconds"""
@@ -39,8 +40,6 @@ CHECKPOINTS = "checkpoints"
 """the artifact folder's subfolder of running trials' checkpoints (rig.checkpoint)"""
 ARTIFACTS_ATTR = "artifacts"
 """the study user attribute naming the artifact folder of its trials (absolute), for the reports"""
-STORAGE_VAR = "RIG_AUTOTUNE_STORAGE"
-"""the environment variable that hands the storage URL (and its password) to workers instead of argv"""
 _SQLITE_HEADER = b"SQLite format 3\x00"
 _OPTUNA_TABLES = frozenset(_OptunaTables.metadata.tables) | {"alembic_version"}
 _LOCK_KEY = int.from_bytes(hashlib.sha256(b"rig-autotune claim").digest()[:8], "big", signed=True)
@@ -119,6 +118,8 @@ class StorageTarget:
 
     def pretrain_cache(self) -> PretrainCache:
         """Pretrained VAEs shared by the study's trials, beside their artifacts (derived data: safe to delete)."""
+        from rig.pretrain_cache import PretrainCache
+
         return PretrainCache(self.artifacts / PRETRAINED)
 
     def check_artifacts(self) -> None:
@@ -315,10 +316,12 @@ def trials_with_heartbeat(storage: RDBStorage, trial_ids: list[int]) -> set[int]
         return {row[0] for row in connection.execute(query, {"ids": trial_ids})}
 
 
-def load_study(storage: RDBStorage, name: str, sampler: optuna.samplers.BaseSampler | None = None) -> optuna.Study:
-    """An existing study; ValueError naming the studies there are otherwise."""
+def load_study(storage: RDBStorage, name: str, sampler: optuna.samplers.BaseSampler | None = None,
+               pruner: optuna.pruners.BasePruner | None = None) -> optuna.Study:
+    """An existing study; ValueError naming the studies there are otherwise. No pruner unless given: only a
+    worker prunes, with its plan's (StudyPlan.optuna_pruner)."""
     names = optuna.get_all_study_names(storage)
     if name not in names:
         raise ValueError(f"no study {name!r} in this storage; it holds: {', '.join(names) or 'none'}")
-    # No pruning: the studies compare methods at equal budgets (the trial callback still honours a pruner).
-    return optuna.load_study(study_name=name, storage=storage, sampler=sampler, pruner=optuna.pruners.NopPruner())
+    return optuna.load_study(study_name=name, storage=storage, sampler=sampler,
+                             pruner=pruner or optuna.pruners.NopPruner())

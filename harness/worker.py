@@ -4,14 +4,14 @@ Started by `rig-autotune study|confirm|worker` as `python -m harness.worker`, on
 with the thread limits and the storage URL in its environment (OpenMP and BLAS read the limits when
 torch loads; the URL may hold a password, which a command line would show to every user).
 
-Budget: a worker starts a trial only under the storage's claim lock, and only while COMPLETE + RUNNING
-< budget (TPE) or while a planned run is WAITING (confirm). A worker that dies (kill -9) leaves a RUNNING
+Budget: a worker starts a trial only under the storage's claim lock, and only while COMPLETE + PRUNED +
+RUNNING < budget (TPE) or while a planned run is WAITING (confirm). A worker that dies (kill -9) leaves a RUNNING
 trial whose heartbeat stops; after the grace period any worker fails it and Optuna's retry callback
 requeues it (same parameters and seed) as WAITING. Optuna takes WAITING trials by number, so in a TPE
 study the next claim takes it, in a confirmation study the claim after the planned runs that were already
 waiting (it resumes from its checkpoint whenever it comes, so no epoch is lost by the wait). A worker that died
 before the first heartbeat leaves a trial Optuna never marks stale; it is failed the same way once
-older than the grace. So the study ends with exactly its budget of COMPLETE trials, and rerunning the
+older than the grace. So the study ends with exactly its budget of COMPLETE (and PRUNED) trials, and rerunning the
 same command adds none. A worker whose parent dies (kill -9 included) stops as on Ctrl-C: its trial is
 requeued at once, and not counted among the trial's MAX_RETRIES retries, which are for dead workers.
 
@@ -40,10 +40,11 @@ from optuna.exceptions import UpdateFinishedTrialError
 from optuna.storages import RDBStorage, RetryFailedTrialCallback
 from optuna.trial import TrialState
 
+from harness.args import STORAGE_VAR
 from harness.launch import shown_params
 from harness.objective import run_trial
 from harness.plan import StudyPlan, Tally
-from harness.storage import STORAGE_VAR, ClaimLock, StorageTarget, load_study, resolve, trials_with_heartbeat
+from harness.storage import ClaimLock, StorageTarget, load_study, resolve, trials_with_heartbeat
 from rig.checkpoint import CheckpointError, TrainerState, delete, load
 
 POLL_S = 2.0
@@ -82,7 +83,8 @@ def join(target: StorageTarget, lock: ClaimLock, name: str) -> _Joined:
         study.set_user_attr("workers_joined", index + 1)
     sampler = _sampler(plan.seed + index)
     print(f"joined {name} with sampler seed {plan.seed + index}", flush=True)
-    return _Joined(name=name, plan=plan, storage=storage, study=load_study(storage, name, sampler),
+    return _Joined(name=name, plan=plan, storage=storage,
+                   study=load_study(storage, name, sampler, plan.optuna_pruner()),
                    study_id=storage.get_study_id_from_name(name))
 
 

@@ -1,3 +1,29 @@
-from reports.build import main
+"""`python -m reports`: its command line, read before the report's libraries load (Optuna, matplotlib and
+torch take seconds), so that `--help` and a bad argument are answered at once; reports.build makes the report."""
 
-main()
+import os
+from pathlib import Path
+
+from harness.args import STORAGE_VAR, OneLineParser, fail
+from rig.config import PROFILES
+
+parser = OneLineParser(prog="python -m reports",
+                       description="Every figure and table from the study DBs, into OUT/figures/ and OUT/REPORT.md.")
+parser.add_argument("--db", nargs="*", help="study DBs (SQLite files; default: *.db in the current folder unless "
+                                             "--storage)")
+parser.add_argument("--storage", nargs="*", default=[url for url in [os.environ.get(STORAGE_VAR)] if url],
+                    help=f"storage URLs, e.g. postgresql://user:pw@host/db (default: the environment variable "
+                         f"{STORAGE_VAR} if set)")
+parser.add_argument("--profile", choices=tuple(PROFILES), default="quick",
+                    help="the profile whose studies are reported (default: quick)")
+parser.add_argument("--out", type=Path, default=Path("."),
+                    help="writes OUT/REPORT.md and OUT/figures/ (default: the current folder, beside its DBs, as "
+                         "results/PROFILE/ holds them)")
+args = parser.parse_args()
+
+from reports import build  # noqa: E402  (after the arguments: see above)
+
+try:
+    build.main(args)
+except ValueError as error:
+    fail(str(error), prog=parser.prog)

@@ -6,7 +6,6 @@ becomes a note in REPORT.md saying what is missing and which command makes it.
 
 from __future__ import annotations
 
-import os
 import re
 import sys
 import time
@@ -19,9 +18,8 @@ import matplotlib.pyplot as plt
 import optuna
 
 from harness.definition import LIMITED_BASELINES, count_scale
-from harness.args import OneLineParser, fail
-from harness.storage import STORAGE_VAR, check_writable, local_dbs, shown_url
-from reports.catalog import Catalog, open_catalog
+from harness.storage import check_writable, local_dbs, shown_url
+from reports.catalog import Catalog, open_catalog, pruned_count
 from reports.claims import ALPHA, ClaimsTable, gather_claims
 from reports.draw import draw_bands, draw_coverage, draw_history, draw_importances, draw_pareto, draw_schedules
 from reports.gather import (AT_BOUND, BandFigure, CoverageFigure, MissingData, ParetoFigure, RegimeComparison,
@@ -30,7 +28,6 @@ from reports.gather import (AT_BOUND, BandFigure, CoverageFigure, MissingData, P
                             gather_elbo_robot, gather_pareto, gather_regime, gather_schedules, gather_selected,
                             gather_totals, gather_tpe_studies, stage_ends)
 from reports.style import label
-from rig.config import PROFILES
 from rig.envs import CURRICULA
 
 FORMATS = ("png", "pdf")
@@ -270,7 +267,8 @@ def selected_markdown(table: SelectedTable) -> str:
         return f"{row.paper.xi:.3f}" if key == "xi" else f"{getattr(row.paper.counts, key):,}"
 
     def trials(best):
-        return "–" if best is None else f"{best.complete}/{best.budget}"
+        pruned = f" + {best.pruned} pruned" if best and best.pruned else ""
+        return "–" if best is None else f"{best.complete}{pruned}/{best.budget}"
 
     lines = ["Each env's best COMPLETE trial of its two TPE studies (N_e, N_b, N_θ in the paper's units), next to "
              "the values the paper's Optuna selected (Sec. V-B).", "",
@@ -383,7 +381,9 @@ def optuna_sections(catalog: Catalog, profile: str, out: Path) -> list[Section]:
     for ref in refs:
         study = optuna.load_study(study_name=ref.name, storage=ref.storage)
         files = _save(draw_history(study), out, f"optuna-history-{ref.name}")
-        text = f"- Data: `{ref.db}`: `{ref.name}`\n- Profile: `{profile}`\n\n{_image(files, ref.name + ' history')}"
+        pruned = pruned_count(ref)
+        note = f"- Pruned: {pruned} trials, stopped early by the study's pruner (not drawn)\n" if pruned else ""
+        text = f"- Data: `{ref.db}`: `{ref.name}`\n- Profile: `{profile}`\n{note}\n{_image(files, ref.name + ' history')}"
         params = {name for t in study.get_trials(deepcopy=False) for name in t.params}
         if len(params) > 1:
             more = _save(draw_importances(study), out, f"optuna-importance-{ref.name}")
@@ -490,27 +490,14 @@ def _header(catalog: Catalog, given: bool, profile: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = OneLineParser(prog="python -m reports", description=__doc__.splitlines()[0])
-    parser.add_argument("--db", nargs="*", help="study DBs (SQLite files; default: *.db in the current folder "
-                                                 "unless --storage)")
-    parser.add_argument("--storage", nargs="*", default=[url for url in [os.environ.get(STORAGE_VAR)] if url],
-                        help=f"storage URLs, e.g. postgresql://user:pw@host/db (default: the environment variable "
-                             f"{STORAGE_VAR} if set)")
-    parser.add_argument("--profile", choices=tuple(PROFILES), default="quick",
-                        help="the profile whose studies are reported (default: quick)")
-    parser.add_argument("--out", type=Path, default=Path("."),
-                        help="writes OUT/REPORT.md and OUT/figures/ (default: the current folder, beside its DBs, "
-                             "as results/PROFILE/ holds them)")
-    args = parser.parse_args(argv)
+def main(args) -> None:
+    """The report that `python -m reports` asks for, its arguments parsed (reports.__main__); ValueError
+    with one line when it cannot be written."""
     urls = args.storage or []
     dbs = args.db if args.db is not None or urls else list(map(str, local_dbs()))
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     start = time.perf_counter()
-    try:
-        sections = build(dbs or [], args.profile, args.out, urls)
-    except ValueError as error:
-        fail(str(error), prog=parser.prog)
+    sections = build(dbs or [], args.profile, args.out, urls)
     drawn = sum(len(s.files) for s in sections)
     notes = sum("**Not drawn:**" in s.text for s in sections)
     read = ", ".join([*dbs, *map(shown_url, urls)]) or "no DB"

@@ -1,4 +1,4 @@
-"""The study DBs a report reads: the studies in them, and the COMPLETE runs of a study.
+"""The study DBs a report reads: the studies in them, and the COMPLETE runs of a study (PRUNED ones are counted).
 
 Nothing here writes: a DB (a SQLite file or any storage URL) is opened through the harness's validated
 storage (harness.storage.resolve), and a study's artifact store is read where the study says it lies.
@@ -146,6 +146,13 @@ def complete_runs(ref: StudyRef) -> tuple[Run, ...]:
                      series=t.user_attrs.get("series", {}), cost=t.user_attrs.get("cost", {}),
                      trajectories_artifact=t.user_attrs.get("trajectories_artifact"), attrs=t.user_attrs)
                  for t in trials)
+
+
+def pruned_count(ref: StudyRef) -> int:
+    """The study's PRUNED trials: stopped early by its pruner (harness.plan), so in no per-epoch curve or
+    table of COMPLETE runs, though its budget counts them."""
+    return len(ref.storage.get_all_trials(ref.storage.get_study_id_from_name(ref.name), deepcopy=False,
+                                          states=(TrialState.PRUNED,)))
 
 
 def load_trajectories(ref: StudyRef, artifact_id: str) -> dict[str, np.ndarray]:

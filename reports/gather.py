@@ -15,11 +15,12 @@ import gymnasium as gym
 import numpy as np
 
 from experiments.elbo_diversity import ROBOT_VARIABLES
+from harness.choices import OBJECTIVES
 from harness.definition import (GIVEN, LIMITED_BASELINES, OPTUNA_BEST, PBT_BEST, PBT_METHOD, TPE_METHODS,
                                 PaperResult, count_scale)
-from harness.objective import OBJECTIVES, cost_value
+from harness.objective import cost_value
 from harness.plan import DISTANCE_ONLY
-from reports.catalog import Catalog, Run, StudyRef, complete_runs, load_trajectories
+from reports.catalog import Catalog, Run, StudyRef, complete_runs, load_trajectories, pruned_count
 from rig.envs import CURRICULA, ENV_IDS
 from rig.vae import IMAGE_SHAPE
 from studies import load
@@ -185,6 +186,8 @@ class TotalsTable:
 class Best:
     study: str
     complete: int
+    pruned: int
+    """trials stopped by the study's pruner: counted in its budget, in no curve"""
     budget: int
     params: dict
     value: float
@@ -245,7 +248,7 @@ class Marker:
 class ParetoPanel:
     env: str
     objective: str
-    """the cost objective (harness.objective.OBJECTIVES)"""
+    """the cost objective (harness.choices.OBJECTIVES)"""
     xlabel: str
     ylabel: str
     fronts: tuple[Front, ...]
@@ -453,7 +456,8 @@ def gather_selected(catalog: Catalog, profile: str) -> SelectedTable:
             runs = complete_runs(ref)
             if runs:
                 top = min(runs, key=lambda r: r.value)
-                best[ref.plan["mode"]] = Best(ref.name, len(runs), ref.plan["budget"], dict(top.params), top.value)
+                best[ref.plan["mode"]] = Best(ref.name, len(runs), pruned_count(ref), ref.plan["budget"],
+                                              dict(top.params), top.value)
         rows.append(SelectedRow(env, best.get("fixed"), best.get("autotune"), _paper(env)))
     return SelectedTable(tuple(rows), _source(profile, refs))
 

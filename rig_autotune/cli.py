@@ -2,7 +2,8 @@
 
 Bad input exits with code 2 and one line on stderr; a loss that turns NaN exits with code 1.
 A subcommand is an `_add_<name>(subparsers)` that sets `run=` to its handler, listed in SUBCOMMANDS;
-handlers import what they drive when they run, so that `--help` stays quick.
+handlers check their arguments, then import what they drive (torch, Optuna), so that `--help` and a bad
+argument are answered at once.
 """
 
 from __future__ import annotations
@@ -14,8 +15,8 @@ import sys
 from pathlib import Path
 
 import studies
-from harness.args import OneLineParser, fail, port, positive
-from harness.storage import STORAGE_VAR
+from harness.args import STORAGE_VAR, OneLineParser, fail, port, positive
+from harness.choices import PRUNERS
 from rig.config import PROFILES, describe, make_config
 
 
@@ -33,7 +34,7 @@ def _add_train(subparsers) -> None:
     p.add_argument("--n-e", type=int, help="fixed: exploration steps per epoch (>= 1)")
     p.add_argument("--n-b", type=int, help="fixed: replay-buffer capacity in transitions")
     p.add_argument("--n-theta", type=int, help="fixed: gradient updates per epoch (>= 1)")
-    p.add_argument("--profile", default="quick", help=f"sizes and counts: {', '.join(PROFILES)} (default: quick)")
+    p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
     p.add_argument("--epochs", type=int, help="override the profile's epoch count")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1; 0: torch's default)")
@@ -61,27 +62,32 @@ def _add_device_arg(p) -> None:
 
 
 def _train(args) -> None:
-    from rig import precision
-    from rig.device import resolve
     from rig.envs import env_schedule
-    from rig.run_dir import RunWriter
-    from rig.trainer import NonFiniteLossError, train
 
     fixed_counts = {"n_e": args.n_e, "n_b": args.n_b, "n_theta": args.n_theta}
     if args.mode == "autotune" and any(v is not None for v in fixed_counts.values()):
         fail("--n-e, --n-b and --n-theta apply to --mode fixed; autotune sets them from --xi")
     if args.mode == "fixed" and args.xi is not None:
         fail("--xi applies to --mode autotune")
+    values = dict(env=args.env, mode=args.mode, xi=args.xi, seed=args.seed, epochs=args.epochs, threads=args.threads,
+                  elbo_convention=args.elbo_convention, beta=args.beta, **fixed_counts)
     try:
         env_schedule(args.env)
+        make_config(args.profile, **values)  # checked before torch loads
+    except ValueError as error:
+        fail(str(error))
+    from rig import precision
+    from rig.device import resolve
+    from rig.run_dir import RunWriter
+    from rig.trainer import NonFiniteLossError, train
+
+    try:
         device = resolve(args.device)
         bf16 = args.bf16 and precision.native(device)
         if args.bf16 and not bf16:
             print(f"--bf16: {device} does not compute bfloat16 natively (on a CPU: no AMX or AVX-512 BF16), "
                   f"where it is slower than float32; running float32", file=sys.stderr)
-        config = make_config(args.profile, env=args.env, mode=args.mode, xi=args.xi, seed=args.seed,
-                             epochs=args.epochs, threads=args.threads, sac_bf16=bf16 or None, vae_bf16=bf16 or None,
-                             elbo_convention=args.elbo_convention, beta=args.beta, device=device, **fixed_counts)
+        config = make_config(args.profile, **values, device=device, sac_bf16=bf16 or None, vae_bf16=bf16 or None)
         out = args.out or Path("runs") / f"{args.env}-{args.mode}-{args.profile}-s{args.seed}"
         writer = RunWriter(out, config)
     except ValueError as error:
@@ -173,12 +179,17 @@ def _add_study(subparsers) -> None:
     p.add_argument("--mode", choices=("both", "fixed", "autotune"), default="both",
                    help="which studies: fixed (N_e, N_b, N_theta), autotune (xi), or both (default)")
     p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
-    p.add_argument("--trials", type=positive, help="COMPLETE trials per study (default: the definition's, 40)")
+    p.add_argument("--trials", type=positive,
+                   help="trials per study, COMPLETE and PRUNED ones together (default: the definition's, 40)")
     _add_objectives_arg(p)
     _add_bf16_arg(p)
     p.add_argument("--force", action="store_true",
                    help="run a search over xi even where the clips decide most of its range at L after "
                         "pretraining (refused by default: such a search compares the bounds, not the method)")
+    p.add_argument("--pruner", choices=PRUNERS, default="none",
+                   help="for new studies: none (the default: every trial runs all its epochs, so that methods compare "
+                        "at equal budgets), or Optuna's median or hyperband pruner on each epoch's image distance "
+                        "(single-objective studies only). A study keeps the pruner it was created with")
     p.add_argument("--heartbeat", type=positive, default=30,
                    help="seconds between a running trial's heartbeats, for new studies; a trial silent for 3x "
                         "as long is failed and retried (default 30)")
@@ -243,19 +254,23 @@ def _add_pbt(subparsers) -> None:
 
 def _pbt(args) -> None:
     from harness.definition import scaled_epochs
-    from harness.pbt import PbtSettings, run_pbt
-    from harness.storage import resolve
     from rig.envs import env_schedule
 
     try:
         env_schedule(args.env)
         definition = studies.load(args.env)
-        epochs = scaled_epochs(definition, args.profile)
-        settings = PbtSettings(population=args.population or definition.trials,
-                               interval=args.interval or max(1, epochs // 5), quantile=0.25, resample=0.25,
-                               concurrent=args.concurrent, threads=args.threads)
-        if settings.population < 2:
+        population = args.population or definition.trials
+        if population < 2:
             raise ValueError("--population must be >= 2: a member exploits another")
+    except ValueError as error:
+        fail(str(error))
+    from harness.pbt import PbtSettings, run_pbt  # torch and Optuna: once the arguments are good
+    from harness.storage import resolve
+
+    try:
+        epochs = scaled_epochs(definition, args.profile)
+        settings = PbtSettings(population=population, interval=args.interval or max(1, epochs // 5), quantile=0.25,
+                               resample=0.25, concurrent=args.concurrent, threads=args.threads)
         target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=False)
         target.check_artifacts()
         try:
@@ -279,30 +294,29 @@ def _add_dashboard(subparsers) -> None:
 
 
 def _study(args) -> None:
-    from harness.devices import for_workers, require_bf16
-    from harness.launch import default_threads
-    from harness.objective import parse_objectives
-    from harness.plan import StudyPlan
-    from harness.prepare import check_xi_range, prepare_tpe
-    from harness.storage import resolve
+    from harness.choices import check_pruner, parse_objectives
     from rig.envs import env_schedule
 
     modes = ["fixed", "autotune"] if args.mode == "both" else [args.mode]
     try:
         objectives = parse_objectives(args.objectives)
+        check_pruner(args.pruner, objectives)
         env_schedule(args.env)
         definition = studies.load(args.env)
-        devices = for_workers(args.device, args.workers)
-        if args.bf16:
-            require_bf16(devices)
-        target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=False)
-        target.check_artifacts()
+    except ValueError as error:
+        fail(str(error))
+    from harness.launch import default_threads  # Optuna: once the arguments are good
+    from harness.plan import StudyPlan
+    from harness.prepare import check_xi_range, prepare_tpe
+
+    try:
+        devices, target = _devices_and_storage(args, must_exist=False)
         if "autotune" in modes and not args.force:  # before any study is created: a refusal stores nothing
             plan = StudyPlan.create(definition, "tpe", "autotune", args.profile, 1, args.heartbeat, objectives, args.bf16)
             print(check_xi_range(target, plan, args.threads or default_threads(args.workers), devices[0].device),
                   file=sys.stderr)
         names = prepare_tpe(target, definition, modes, args.profile, args.trials or definition.trials, args.heartbeat,
-                            objectives, args.bf16)
+                            objectives, args.bf16, args.pruner)
     except ValueError as error:
         fail(str(error))
     _run_workers(target, names, args, devices)
@@ -327,10 +341,7 @@ def _worker(args) -> None:
 
 
 def _confirm(args) -> None:
-    from harness.devices import for_workers, require_bf16
-    from harness.objective import parse_objectives
-    from harness.prepare import prepare_confirm
-    from harness.storage import resolve
+    from harness.choices import parse_objectives
     from rig.envs import env_schedule
 
     try:
@@ -340,20 +351,35 @@ def _confirm(args) -> None:
                              "studies; a multi-objective study has a Pareto front instead (make report draws it): "
                              "train a point of it with `rig-autotune train`")
         env_schedule(args.env)
-        devices = for_workers(args.device, args.workers)
-        if args.bf16:
-            require_bf16(devices)
         definition = studies.load(args.env)
         seeds = args.seeds or len(definition.confirm_seeds)
         if seeds > len(definition.confirm_seeds):
             raise ValueError(f"--seeds {seeds}: the study definition of {args.env} defines {len(definition.confirm_seeds)} seeds")
+    except ValueError as error:
+        fail(str(error))
+    from harness.prepare import prepare_confirm  # Optuna: once the arguments are good
+
+    try:
         # With given values (the curricula) nothing needs to exist before; otherwise the TPE studies do.
-        target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=definition.given is None)
-        target.check_artifacts()
+        devices, target = _devices_and_storage(args, must_exist=definition.given is None)
         name = prepare_confirm(target, definition, args.profile, seeds, args.heartbeat, args.bf16)
     except ValueError as error:
         fail(str(error))
     _run_workers(target, [name], args, devices)
+
+
+def _devices_and_storage(args, must_exist: bool):
+    """The workers' devices (native bfloat16 checked under --bf16) and the storage of study and confirm,
+    validated; ValueError with one line. Imports torch and Optuna."""
+    from harness.devices import for_workers, require_bf16
+    from harness.storage import resolve
+
+    devices = for_workers(args.device, args.workers)
+    if args.bf16:
+        require_bf16(devices)
+    target = resolve(args.env, args.db, args.storage, args.artifacts, must_exist=must_exist)
+    target.check_artifacts()
+    return devices, target
 
 
 def _run_workers(target, names: list[str], args, devices) -> None:
@@ -388,7 +414,7 @@ def _add_calibrate(subparsers) -> None:
                     "half of the xi search range (log scale, as TPE samples it): a study over xi would then mostly "
                     "search the bounds.")
     p.add_argument("--env", default="nowall", help="as for train (default: nowall)")
-    p.add_argument("--profile", default="quick", help=f"sizes and counts: {', '.join(PROFILES)} (default: quick)")
+    p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--xi", type=float, action="append", help="an xi to show (repeatable; default: the range's ends "
                                                              "and the paper's xi for ENV)")
@@ -399,14 +425,13 @@ def _add_calibrate(subparsers) -> None:
 
 
 def _calibrate(args) -> None:
-    from rig.calibrate import calibrate
-    from rig.device import resolve
     from rig.envs import env_schedule
 
+    values = dict(env=args.env, mode="autotune", seed=args.seed, threads=args.threads,
+                  elbo_convention=args.elbo_convention, beta=args.beta)
     try:
         env_schedule(args.env)
-        config = make_config(args.profile, env=args.env, mode="autotune", seed=args.seed, threads=args.threads,
-                             elbo_convention=args.elbo_convention, beta=args.beta, device=resolve(args.device))
+        make_config(args.profile, **values)  # checked before torch loads
         try:
             definition = studies.load(args.env)
         except ValueError:  # an env without a study definition: the paper's range, no paper value
@@ -416,6 +441,13 @@ def _calibrate(args) -> None:
         xis = tuple(args.xi or sorted({xi_range[0], xi_range[1], *([paper.xi] if paper else [])}))
         if not all(math.isfinite(xi) and xi > 0 for xi in xis):
             raise ValueError(f"--xi must be finite and > 0, got {', '.join(map(str, xis))}")
+    except ValueError as error:
+        fail(str(error))
+    from rig.calibrate import calibrate
+    from rig.device import resolve
+
+    try:
+        config = make_config(args.profile, **values, device=resolve(args.device))
     except ValueError as error:
         fail(str(error))
     _print_start(config)

@@ -71,6 +71,11 @@ def test_make_hands_objectives_to_study_and_confirm():
         assert "--objectives" not in make_dry_run(target)  # the default: the single-objective studies
 
 
+def test_make_hands_the_pruner_to_study():
+    assert "--pruner 'median'" in make_dry_run("study", "PRUNER=median")
+    assert "--pruner" not in make_dry_run("study")  # the default: unpruned studies, as the reproduction compares them
+
+
 def test_make_hands_bf16_to_study_and_confirm():
     for target in ("study", "confirm"):
         assert "--bf16" in make_dry_run(target, "BF16=1")

@@ -416,6 +416,9 @@ def _other_sqlite(path):
     (["study", "--objectives", "foo", "--db", "{tmp}/a.db"], None, "--objectives 'foo': choose distance, or"),
     (["study", "--objectives", "cost,distance", "--db", "{tmp}/a.db"], None, "--objectives 'cost,distance'"),
     (["study", "--objectives", "distance,cost,cpu", "--db", "{tmp}/a.db"], None, "--objectives 'distance,cost,cpu'"),
+    (["study", "--pruner", "asha", "--db", "{tmp}/a.db"], None, "argument --pruner: invalid choice: 'asha'"),
+    (["study", "--pruner", "median", "--objectives", "distance,cost", "--db", "{tmp}/a.db"], None,
+     "--pruner median: a multi-objective study (--objectives distance,cost) reports no intermediate values"),
     (["study", "--db", "{tmp}/folder"], lambda p: p.mkdir(), "is a directory"),
     (["study", "--db", "{tmp}/folder"], _not_sqlite, "is not a SQLite database"),
     (["study", "--db", "{tmp}/folder"], _other_sqlite, "is a SQLite database but not an Optuna storage"),
@@ -481,6 +484,70 @@ def test_the_trial_callback_honours_a_pruner(tmp_path):
     assert trial.state == TrialState.PRUNED and list(trial.intermediate_values) == [0]
     assert trial.user_attrs["series"]["epoch"] == [0] and "error" not in trial.user_attrs
     assert (tmp_path / trial.user_attrs["trajectories_artifact"]).is_file()
+
+
+def test_a_pruned_study_stops_hopeless_trials_with_their_epochs_and_counts_them_in_its_budget(tmp_path):
+    db = tmp_path / "pruned.db"
+    args = ["study", "--env", "nowall", "--mode", "autotune", "--profile", "smoke", "--trials", 12, "--workers", 1,
+            "--pruner", "median", "--db", db]
+    target = resolve("nowall", str(db), None, None, must_exist=False)
+    [name] = prepare_tpe(target, load("nowall"), ["autotune"], "smoke", budget=12, heartbeat_s=30, pruner="median")
+    study = study_of(target.url, name)
+    # The median pruner's 10 start-up trials, as good as can be (every real distance is > 0): each real
+    # trial is then pruned at its first check, epoch 1 of smoke's 3 (a third of them are its warm-up).
+    xi = optuna.distributions.FloatDistribution(0.1, 2.0, log=True)
+    for k in range(10):
+        study.add_trial(optuna.create_trial(params={"xi": 0.1 + k / 10}, distributions={"xi": xi}, value=0.0,
+                                            intermediate_values={0: 0.0, 1: 0.0, 2: 0.0}))
+    result = cli(*args)
+    assert result.returncode == 0, (result.stdout + result.stderr)[-3000:]
+    assert f"{name}: 12/12 done (2 pruned)" in result.stderr
+    trials = study_of(target.url, name).get_trials()
+    pruned = [t for t in trials if t.state == TrialState.PRUNED]
+    assert len(pruned) == 2 and len(trials) == 12  # the budget counts PRUNED trials: no trial beyond 12
+    for t in pruned:
+        assert list(t.intermediate_values) == [0, 1] and t.user_attrs["series"]["epoch"] == [0, 1]
+        assert t.user_attrs["cost"]["env_steps"] > 0 and "error" not in t.user_attrs
+        assert (Path(f"{db}-artifacts") / t.user_attrs["trajectories_artifact"]).is_file()
+    assert not list(Path(f"{db}-artifacts", "checkpoints").rglob("*.pt"))  # a pruned trial is over for good
+
+    before = snapshot(study_of(target.url, name))
+    assert cli(*args).returncode == 0  # done: COMPLETE and PRUNED trials fill the budget
+    for other in ("hyperband", "none"):  # a study keeps its pruner, so it never mixes pruned and unpruned trials
+        refused = cli(*[other if a == "median" else a for a in args], timeout=60)
+        assert refused.returncode == 2 and len(refused.stderr.strip().splitlines()) == 1, refused.stderr
+        assert f"pruner: stored median, now {other}" in refused.stderr
+    assert snapshot(study_of(target.url, name)) == before
+
+    old = {k: v for k, v in study.user_attrs[PLAN_ATTR].items() if k != "pruner"}  # a plan stored before the field
+    study.set_user_attr(PLAN_ATTR, old)
+    assert StudyPlan.from_study(study).pruner == "none"
+
+
+def _first_pruned_epoch(study: optuna.Study, distance: float, epochs: int) -> int | None:
+    """A trial reporting `distance` at every epoch: the epoch it is pruned at, None if it completes."""
+    trial = study.ask()
+    for epoch in range(epochs):
+        trial.report(distance, epoch)
+        if trial.should_prune():
+            study.tell(trial, state=TrialState.PRUNED)
+            return epoch
+    study.tell(trial, distance)
+    return None
+
+
+def test_the_pruners_settings_at_quick():
+    definition = load("nowall")
+    median, hyperband = (StudyPlan.create(definition, "tpe", "autotune", "quick", 40, 30, pruner=p).optuna_pruner()
+                         for p in ("median", "hyperband"))
+    study = optuna.create_study(pruner=median)
+    assert [_first_pruned_epoch(study, 0.0, 15) for _ in range(10)] == [None] * 10
+    # 10 COMPLETE trials, then a third of quick's 15 epochs: a worse trial is pruned at epoch 5, not before.
+    assert _first_pruned_epoch(study, 1.0, 15) == 5
+    study = optuna.create_study(study_name="hyperband", pruner=hyperband)
+    assert {_first_pruned_epoch(study, 0.0, 15) for _ in range(10)} == {None}
+    # Its two brackets' first rungs: epoch 3 (a fifth of the epochs) and epoch 9.
+    assert {_first_pruned_epoch(study, 1.0, 15) for _ in range(10)} == {3, 9}
 
 
 def test_a_trial_that_raises_is_failed_with_its_reason_and_the_worker_goes_on(tmp_path, monkeypatch):

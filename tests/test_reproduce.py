@@ -35,3 +35,6 @@ def test_a_small_plan_runs_every_step_and_a_rerun_runs_none(tmp_path):
     assert again.returncode == 0, again.stderr[-2000:]
     assert "joined" not in again.stderr  # no worker was started: every study step was already done
     assert "plan 8/8 trials" in again.stderr
+    dry = subprocess.run([*args, "--dry-run"], capture_output=True, text=True, timeout=120)
+    lines = [line for line in dry.stdout.splitlines() if line.startswith("[reproduce")]
+    assert dry.returncode == 0 and len(lines) == 4 and all("plan 8/8 trials, ETA 0:00:00" in line for line in lines)

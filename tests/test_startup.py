@@ -1,0 +1,56 @@
+"""The command lines answer `--help`, and refuse a bad argument, before they import torch, Optuna or matplotlib
+(issue 22): those take seconds to load, and every `--help` waited for them."""
+
+import subprocess
+import sys
+
+import pytest
+
+from studyrun import ROOT
+
+HEAVY = ("torch", "optuna", "matplotlib")
+RUN = """
+import runpy, sys
+sys.argv = [sys.argv[1], *sys.argv[2:]]
+try:
+    runpy.run_module(sys.argv[0], run_name="__main__", alter_sys=True)
+except SystemExit as stop:
+    print("exit", stop.code, sorted(m for m in {heavy} if m in sys.modules))
+"""
+SUBCOMMANDS = ("train", "calibrate", "study", "worker", "confirm", "pbt", "dashboard")
+
+
+def run(module: str, *args: str) -> tuple[str, str]:
+    """The module run as `python -m module args`: its exit code and the heavy modules it had imported, and its stderr."""
+    result = subprocess.run([sys.executable, "-c", RUN.format(heavy=HEAVY), module, *args], capture_output=True,
+                            text=True, timeout=120, cwd=ROOT)
+    return result.stdout.strip().splitlines()[-1], result.stderr
+
+
+@pytest.mark.parametrize("args", [["--help"]] + [[name, "--help"] for name in SUBCOMMANDS])
+def test_help_imports_none_of_torch_optuna_matplotlib(args):
+    assert run("rig_autotune", *args)[0] == "exit 0 []"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["study", "--profile", "nosuch"], "argument --profile: invalid choice: 'nosuch'"),
+    (["train", "--profile", "nosuch"], "argument --profile: invalid choice: 'nosuch'"),
+    (["study", "--env", "nosuch"], "unknown env 'nosuch'"),
+    (["train", "--env", "nosuch"], "unknown env 'nosuch'"),
+    (["confirm", "--env", "nosuch"], "unknown env 'nosuch'"),
+    (["calibrate", "--env", "nosuch"], "unknown env 'nosuch'"),
+    (["pbt", "--env", "nosuch"], "unknown env 'nosuch'"),
+    (["train", "--seed", "-1"], "seed must be >= 0, got -1"),
+    (["study", "--objectives", "distance,cost", "--pruner", "median"], "--pruner median: a multi-objective study"),
+    (["confirm", "--seeds", "11"], "--seeds 11: the study definition of nowall defines 10 seeds"),
+    (["pbt", "--population", "1"], "--population must be >= 2"),
+])
+def test_a_bad_argument_is_refused_before_torch_optuna_matplotlib(args, message):
+    line, stderr = run("rig_autotune", *args)
+    assert line == "exit 2 []" and message in stderr
+
+
+def test_the_report_answers_help_and_a_bad_profile_before_its_libraries():
+    assert run("reports", "--help")[0] == "exit 0 []"
+    line, stderr = run("reports", "--profile", "nosuch")
+    assert line == "exit 2 []" and "argument --profile: invalid choice: 'nosuch'" in stderr
