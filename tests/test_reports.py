@@ -30,7 +30,7 @@ from harness.worker import work
 from reports import gather
 from reports.build import build
 from reports.claims import INCONCLUSIVE, NO_DATA, NOT_REPRODUCED, PARTLY, REPRODUCED, gather_claims
-from reports.catalog import open_catalog
+from reports.catalog import complete_runs, open_catalog, pruned_count
 from reports.draw import draw_bands, draw_coverage, draw_history, draw_importances, draw_pareto, draw_schedules
 from reports.style import label
 from rig import checkpoint as checkpoints
@@ -598,3 +598,23 @@ def test_the_schedule_figure_draws_each_members_counts_beside_auto_tunings(pbt_d
     [section] = [s for s in sections if s.title.startswith("PBT's schedules")]
     assert section.files == ("figures/schedules.png", "figures/schedules.pdf")
     assert f"`{pbt_db}`: `nowall-pbt-smoke`, `nowall-confirm-smoke`" in section.text
+
+
+def test_pruned_trials_are_in_no_curve_and_the_report_counts_them(tmp_path):
+    db = tmp_path / "pruned.db"
+    target = resolve(None, str(db), None, None, must_exist=False)
+    [name] = prepare_tpe(target, load("nowall"), ["autotune"], PROFILE, 2, 30, pruner="median")
+    study = optuna.load_study(study_name=name, storage=target.url)
+    # A COMPLETE and a PRUNED trial as a worker stores them (tests/test_harness.py prunes a study for real).
+    xi, series = optuna.distributions.FloatDistribution(0.1, 2.0, log=True), {"epoch": [0, 1], "image_distance": [3, 2]}
+    for state, value in ((TrialState.COMPLETE, 2.0), (TrialState.PRUNED, None)):
+        study.add_trial(optuna.create_trial(state=state, value=value, params={"xi": 0.5}, distributions={"xi": xi},
+                                            intermediate_values={0: 3.0, 1: 2.0}, user_attrs={"series": series}))
+    [ref] = open_catalog([str(db)]).studies
+    assert [run.number for run in complete_runs(ref)] == [0] and pruned_count(ref) == 1
+    [row] = gather.gather_selected(open_catalog([str(db)]), PROFILE).rows
+    assert (row.autotune.complete, row.autotune.pruned, row.autotune.budget) == (1, 1, 2)
+    sections = {s.title: s.text for s in build([str(db)], PROFILE, tmp_path)}
+    assert "| – / 1 + 1 pruned/2 |" in next(text for title, text in sections.items() if "selected" in title.lower())
+    assert "- Pruned: 1 trials, stopped early by the study's pruner (not drawn)" in sections[
+        f"Optuna's history and hyperparameter importances: {name}"]
