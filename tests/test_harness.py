@@ -488,17 +488,18 @@ def test_the_trial_callback_honours_a_pruner(tmp_path):
 
 def test_a_pruned_study_stops_hopeless_trials_with_their_epochs_and_counts_them_in_its_budget(tmp_path):
     db = tmp_path / "pruned.db"
-    args = ["study", "--env", "nowall", "--mode", "autotune", "--profile", "smoke", "--trials", 12, "--workers", 1,
+    args = ["study", "--env", "nowall", "--mode", "fixed", "--profile", "smoke", "--trials", 12, "--workers", 1,
             "--pruner", "median", "--db", db]
-    target = resolve("nowall", str(db), None, None, must_exist=False)
-    [name] = prepare_tpe(target, load("nowall"), ["autotune"], "smoke", budget=12, heartbeat_s=30, pruner="median")
+    target, definition = resolve("nowall", str(db), None, None, must_exist=False), load("nowall")
+    [name] = prepare_tpe(target, definition, ["fixed"], "smoke", budget=12, heartbeat_s=30, pruner="median")
     study = study_of(target.url, name)
     # The median pruner's 10 start-up trials, as good as can be (every real distance is > 0): each real
     # trial is then pruned at its first check, epoch 1 of smoke's 3 (a third of them are its warm-up).
-    xi = optuna.distributions.FloatDistribution(0.1, 2.0, log=True)
+    ranges = {"N_e": definition.n_e, "N_b": definition.n_b, "N_theta": definition.n_theta}
     for k in range(10):
-        study.add_trial(optuna.create_trial(params={"xi": 0.1 + k / 10}, distributions={"xi": xi}, value=0.0,
-                                            intermediate_values={0: 0.0, 1: 0.0, 2: 0.0}))
+        study.add_trial(optuna.create_trial(
+            params={p: low + k for p, (low, _) in ranges.items()}, value=0.0, intermediate_values={0: 0.0, 1: 0.0, 2: 0.0},
+            distributions={p: optuna.distributions.IntDistribution(*r, log=True) for p, r in ranges.items()}))
     result = cli(*args)
     assert result.returncode == 0, (result.stdout + result.stderr)[-3000:]
     assert f"{name}: 12/12 done (2 pruned)" in result.stderr
