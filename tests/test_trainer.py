@@ -208,7 +208,7 @@ def test_nan_loss_names_epoch_and_loss_and_keeps_written_epochs(tmp_path, monkey
 
 @pytest.mark.parametrize("args,message", [
     (["--env", "nope"], "unknown env"),
-    (["--profile", "huge"], "unknown profile"),
+    (["--profile", "huge"], "invalid choice: 'huge'"),
     (["--xi", "0"], "xi must be finite and > 0"),
     (["--xi", "-2"], "xi must be finite and > 0"),
     (["--mode", "fixed", "--n-e", "0"], "n_e must be >= 1"),
