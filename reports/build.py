@@ -494,10 +494,10 @@ def main(args) -> None:
     """The report that `python -m reports` asks for, its arguments parsed (reports.__main__); ValueError
     with one line when it cannot be written."""
     urls = args.storage or []
-    dbs = args.db if args.db is not None or urls else list(map(str, local_dbs()))
+    dbs = list(args.db or []) if args.db is not None or urls else list(map(str, local_dbs()))
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     start = time.perf_counter()
-    sections = build(dbs or [], args.profile, args.out, urls)
+    sections = build(dbs, args.profile, args.out, urls)
     drawn = sum(len(s.files) for s in sections)
     notes = sum("**Not drawn:**" in s.text for s in sections)
     read = ", ".join([*dbs, *map(shown_url, urls)]) or "no DB"
