@@ -6,10 +6,11 @@ per-CPU-second rate is what one free core gives."""
 from __future__ import annotations
 
 import os
-import platform
 import time
 
 import numpy as np
+
+from rig.device import cpu_name
 
 FRAMES = 3000
 PHYSICS_STEPS = 30000
@@ -29,18 +30,6 @@ def _rate(n: int, fn, repeats: int = 3, clock=time.perf_counter) -> float:
     return (n // repeats) / best
 
 
-def _cpu() -> str:
-    """The CPU's model name and its widest vector extension (Mesa's llvmpipe and OpenBLAS use it)."""
-    try:
-        with open("/proc/cpuinfo") as info:
-            lines = info.read().splitlines()
-    except OSError:
-        return platform.processor() or "unknown CPU"
-    model = next((line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")), "unknown CPU")
-    flags = next((line.split(":", 1)[1].split() for line in lines if line.startswith("flags")), [])
-    simd = next((name for flag, name in (("avx512f", "AVX-512"), ("avx2", "AVX2"), ("avx", "AVX")) if flag in flags),
-                "no AVX")
-    return f"{model} ({simd})"
 
 
 def _step_rate(env, rng, clock=time.perf_counter) -> float:
@@ -80,7 +69,7 @@ def run() -> list[str]:
     import mujoco
 
     lines = [f"robot envs: MUJOCO_GL={os.environ.get('MUJOCO_GL', 'unset')}, mujoco {mujoco.__version__}, "
-             f"{os.cpu_count()} x {_cpu()}, load {os.getloadavg()[0]:.1f}"]
+             f"{os.cpu_count()} x {cpu_name()}, load {os.getloadavg()[0]:.1f}"]
     slowest = float("inf")
     for task in ("reach", "push", "multipush"):
         env = RobotEnv(task)

@@ -31,6 +31,7 @@ import studies
 from harness.args import OneLineParser, fail, positive
 from harness.storage import resolve
 from rig.config import PROFILES, make_config
+from rig.device import cpu_name
 
 ENVS = ("nowall", "multiwall", "push", "multipush")
 """the envs of E2, whose paper results name an xi"""
@@ -83,14 +84,7 @@ def run(profile: str, env: str, epochs: int, runs: Path, url: str) -> None:
         value=state.pretrain["neg_elbo"], state=TrialState.COMPLETE,
         user_attrs={"env": env, "xi": config.xi, "seed": config.seed, "config": dataclasses.asdict(config),
                     "pretrain": state.pretrain, "series": series, "planned_epochs": make_config(profile).epochs,
-                    "cost": cost, "cpu": _cpu_name()}))
-
-
-def _cpu_name() -> str:
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return "unknown"
+                    "cost": cost, "cpu": cpu_name()}))
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -10,6 +10,7 @@ copied over when the VAE needs it.
 from __future__ import annotations
 
 import math
+import platform
 import re
 
 import torch
@@ -72,3 +73,17 @@ def describe(config: TrainConfig) -> str:
     where = "on the device" if frames == device else "in host memory (too large for the device)"
     return (f"device: {config.device} ({torch.cuda.get_device_name(device)}, {free / 2**30:.0f} of "
             f"{total / 2**30:.0f} GiB free); replay frames {where}, up to {peak / 2**30:.1f} GiB")
+
+
+def cpu_name() -> str:
+    """The CPU's model name and its widest vector extension (Mesa's llvmpipe and OpenBLAS use it)."""
+    try:
+        with open("/proc/cpuinfo") as info:
+            lines = info.read().splitlines()
+    except OSError:
+        return platform.processor() or "unknown CPU"
+    model = next((line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")), "unknown CPU")
+    flags = next((line.split(":", 1)[1].split() for line in lines if line.startswith("flags")), [])
+    simd = next((name for flag, name in (("avx512f", "AVX-512"), ("avx2", "AVX2"), ("avx", "AVX")) if flag in flags),
+                "no AVX")
+    return f"{model} ({simd})"
