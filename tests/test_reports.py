@@ -114,7 +114,9 @@ def test_catalog_finds_every_study_and_names_unreadable_dbs(dbs, tmp_path):
 
 def test_a_db_moved_with_its_artifacts_finds_them_beside_it(dbs, tmp_path):
     moved = tmp_path / "nowall.db"
-    shutil.copy(dbs["nowall"], moved)
+    # sqlite's backup, not a file copy: the fixture's writes may still sit in its -wal file
+    with sqlite3.connect(dbs["nowall"]) as source, sqlite3.connect(moved) as copy:
+        source.backup(copy)
     shutil.copytree(f"{dbs['nowall']}-artifacts", tmp_path / "nowall.db-artifacts")
     assert {s.artifacts for s in open_catalog([str(moved)]).studies} == {tmp_path / "nowall.db-artifacts"}
 
