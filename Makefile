@@ -30,8 +30,10 @@ venv: $(VENV)/.installed
 system-deps:
 	@bash scripts/install-system-deps.sh
 
+# One pytest worker per core (pytest-xdist), each taking whole test files, so that a file's module-scoped
+# fixtures (a smoke study, the reports' DBs) are built once.
 test: $(VENV)/.pbt system-deps
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto --dist loadfile
 
 bench: $(VENV)/.bench system-deps
 	$(PY) -m benchmarks

@@ -52,6 +52,8 @@ POLL_S = 2.0
 PARENT_POLL_S = 1.0
 """how often a worker checks that its parent still lives"""
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
+_stopping = threading.Event()
+"""set by the first stop signal: whatever the trial raises after it is the stop's, not the trial's"""
 _MEANWHILE = "was failed meanwhile by another worker (its heartbeat came late); its retry runs it again"
 
 # ask/tell rather than optimize, so that the claim lock covers ask(); _Heartbeat does optimize's part.
@@ -192,8 +194,11 @@ def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int, d
         except UpdateFinishedTrialError:  # it reported to a trial that another worker failed meanwhile
             state, line = None, _MEANWHILE
         except Exception as raised:  # training, the artifact folder or the storage: the worker goes on
-            values, state, error = None, TrialState.FAIL, f"{type(raised).__name__}: {raised}"
-            line = f"failed: {error}"
+            if _stopping.is_set():  # raised as a stop unwound (a storage call cut short): the stop's doing
+                state, line, interrupted = TrialState.FAIL, "interrupted; requeued", True
+            else:
+                values, state, error = None, TrialState.FAIL, f"{type(raised).__name__}: {raised}"
+                line = f"failed: {error}"
         finally:
             signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)  # the tell below is not interrupted
     try:
@@ -285,6 +290,7 @@ def _watch_parent(parent: int) -> None:
 
 
 def _raise_interrupt(*_):
+    _stopping.set()
     raise KeyboardInterrupt
 
 

@@ -22,7 +22,7 @@ from harness.objective import cost_value
 from harness.plan import DISTANCE_ONLY
 from reports.catalog import Catalog, Run, StudyRef, complete_runs, load_trajectories, pruned_count
 from rig.envs import CURRICULA, ENV_IDS
-from rig.vae import IMAGE_SHAPE
+from rig.vae import CONVENTIONS, IMAGE_SHAPE
 from studies import load
 
 PAPER_ENVS = ("push", "multipush", "nowall", "multiwall")
@@ -601,7 +601,12 @@ def gather_curriculum(catalog: Catalog, profile: str, curriculum: str) -> BandFi
 
 # --- E1: ELBO vs diversity ---------------------------------------------------------------------------
 
-ELBO_TERMS = (("neg_elbo", "−β-ELBO"), ("kl", "KL[q(z|x) ‖ p(z)]"), ("recon", "−log p(x|z) (SSE)"))
+_W = f"{CONVENTIONS['reference'].test_weight:g}"
+ELBO_UNITS = f"{_W}·SSE + β·KL"
+"""L in the reference's units on an axis (rig.vae: SSE over an image's values, KL in nats, test-image means)"""
+ELBO_TERMS = (("neg_elbo", "−β-ELBO", f"L = {ELBO_UNITS}"), ("kl", "KL[q(z|x) ‖ p(z)]", "KL (nats)"),
+              ("recon", "−log p(x|z) (SSE)", f"{_W}·SSE"))
+"""(series key, panel title, axis label) of the E1 class figure's terms"""
 
 
 def setting_key(beta: float, latent_dim: int) -> str:
@@ -637,7 +642,8 @@ def gather_elbo_classes(catalog: Catalog, profile: str) -> tuple[BandFigure, ...
             groups.setdefault(setting_key(run.params["beta"], run.params["latent_dim"]), []).append(run)
         classes = band("classes in the data", runs, "classes")
         panels = (Panel("class curriculum", "classes", (classes,), legend=False),
-                  *(Panel(label, label, tuple(band(k, rs, q) for k, rs in groups.items())) for q, label in ELBO_TERMS))
+                  *(Panel(title, label, tuple(band(k, rs, q) for k, rs in groups.items()))
+                    for q, title, label in ELBO_TERMS))
         attrs = ref.elbo
         figures.append(BandFigure(
             f"{attrs['description']}: {attrs['train_per_class']} train / {attrs['test_per_class']} test images per "
@@ -668,8 +674,9 @@ def gather_elbo_robot(catalog: Catalog, profile: str) -> BandFigure:
         groups: dict[str, list[Run]] = {}
         for run in sorted(runs, key=lambda r: r.params[variable]):
             groups.setdefault(robot_key(variable, run.params[variable]), []).append(run)
-        panels.append(Panel(ROBOT_PANELS[variable], "test −β-ELBO", tuple(band(k, rs, "neg_elbo") for k, rs in groups.items()),
-                            log=True))  # the first epochs are ten times the converged values
+        # log: the first epochs are ten times the converged values
+        panels.append(Panel(ROBOT_PANELS[variable], f"test −β-ELBO\n({ELBO_UNITS})",
+                            tuple(band(k, rs, "neg_elbo") for k, rs in groups.items()), log=True))
     if not panels:
         raise MissingData(f"no E1 robot study with a COMPLETE trial at profile {profile}; "
                           f"run `make elbo-diversity PROFILE={profile}`")

@@ -41,7 +41,8 @@ def assert_each_interrupted_trial_requeued_once(trials):
         return t.system_attrs.get("failed_trial", t.number)
 
     interrupted = [t for t in trials if t.state == TrialState.FAIL]
-    assert interrupted and all("error" not in t.user_attrs for t in interrupted)
+    assert interrupted and all("error" not in t.user_attrs for t in interrupted), \
+        [t.user_attrs.get("error") for t in interrupted]
     requeued = {first_tried(t): t for t in trials if t.state == TrialState.WAITING}
     assert sorted(requeued) == sorted({first_tried(t) for t in interrupted})
     assert len(requeued) == sum(t.state == TrialState.WAITING for t in trials)  # one retry each, no more

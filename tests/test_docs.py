@@ -124,11 +124,14 @@ def quickstart() -> list[str]:
 
 
 def repo_files() -> dict[str, tuple[int, int]]:
-    """Every file of the repo with its size and mtime, but git's, the venv's and Python's caches."""
+    """Every file of the repo with its size and mtime, but git's, the venv's and Python's caches, and the side
+    files SQLite makes beside results/'s DBs while another test of the suite reads them."""
     files = {}
     for folder, subfolders, names in os.walk(ROOT):
         subfolders[:] = [s for s in subfolders if s not in (".git", ".venv", "__pycache__", ".pytest_cache")]
         for name in names:
+            if folder.startswith(str(ROOT / "results")) and name.endswith((".db-wal", ".db-shm", ".db-lock")):
+                continue
             stat = os.stat(os.path.join(folder, name))
             files[os.path.relpath(os.path.join(folder, name), ROOT)] = (stat.st_size, stat.st_mtime_ns)
     return files

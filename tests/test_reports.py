@@ -359,7 +359,7 @@ def test_band_figures_have_their_panels_labels_and_legends(catalog):
     fig = draw_bands(classes)
     assert len(fig.axes) == 4 and legend_texts(fig) == [f"{k} (n={len(e1.PROFILES[PROFILE].seeds)})"
                                                         for k in ("β=5, z=4", "β=1, z=4", "β=1, z=2")]
-    assert [ax.get_ylabel() for ax in fig.axes] == ["classes", "−β-ELBO", "KL[q(z|x) ‖ p(z)]", "−log p(x|z) (SSE)"]
+    assert [ax.get_ylabel() for ax in fig.axes] == ["classes", "L = 128·SSE + β·KL", "KL (nats)", "128·SSE"]
 
     fig = draw_bands(gather.gather_elbo_robot(catalog, PROFILE))
     assert len(fig.axes) == 2 and all(ax.get_xlabel() == "VAE epoch" for ax in fig.axes)
