@@ -31,9 +31,9 @@ system-deps:
 	@bash scripts/install-system-deps.sh
 
 # One pytest worker per core (pytest-xdist), each taking whole test files, so that a file's module-scoped
-# fixtures (a smoke study, the reports' DBs) are built once.
+# fixtures (a smoke study, the reports' DBs) are built once; in tests/conftest.py's order, the longest first.
 test: $(VENV)/.pbt system-deps
-	$(PY) -m pytest -q -n auto --dist loadfile
+	$(PY) -m pytest -q -n auto --dist loadfile --no-loadscope-reorder
 
 bench: $(VENV)/.bench system-deps
 	$(PY) -m benchmarks
