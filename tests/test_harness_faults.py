@@ -8,6 +8,7 @@ import signal
 import shutil
 import subprocess
 import sys
+import threading
 import time
 
 import optuna
@@ -207,6 +208,28 @@ def test_an_interrupt_is_not_counted_among_a_trials_retries(tmp_path, monkeypatc
     assert (stopped_trial.state, requeued.state) == (TrialState.FAIL, TrialState.WAITING)
     assert requeued.params == {"xi": 1.0} and requeued.system_attrs["failed_trial"] == 0
     assert requeued.system_attrs["retry_history"] == history  # the stop used none
+
+
+def test_what_a_trial_raises_as_a_stop_unwinds_is_the_stop_not_an_error(tmp_path, monkeypatch):
+    # A stop signal that lands inside a storage call can leave its cleanup raising something else instead.
+    target, name = new_study(tmp_path, budget=1)
+
+    def cut_short(*args, **kwargs):
+        try:
+            worker._raise_interrupt()
+        except KeyboardInterrupt:
+            raise RuntimeError("Cannot operate on a closed database.") from None
+
+    monkeypatch.setattr(worker, "run_trial", cut_short)
+    monkeypatch.setattr(worker, "_stopping", threading.Event())  # the test process's own stays clear
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            worker.work(target, [name], threads=1)
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, worker._SIGNALS)
+    [stopped_trial, requeued] = study_of(target.url, name).get_trials()
+    assert (stopped_trial.state, requeued.state) == (TrialState.FAIL, TrialState.WAITING)
+    assert "error" not in stopped_trial.user_attrs
 
 
 def test_a_worker_reads_a_lowered_budget_at_every_claim(tmp_path):
