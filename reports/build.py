@@ -405,15 +405,14 @@ def pareto_markdown(data: ParetoFigure) -> str:
     lines = []
     for panel in data.panels:
         unit = "paper units" if panel.objective == "cost" else "s"
+        distance, cost = "final image distance (lower is better)", f"{panel.objective} ({unit}, lower is better)"
         lines += ["", f"{panel.env}, the Pareto fronts (N_e, N_b, N_θ in the paper's units):", "",
-                  f"| space | trial | final image distance (lower is better) | {panel.objective} ({unit}, lower is better) "
-                  "| parameters |",
+                  f"| space | trial | {distance} | {cost} | parameters |",
                   "| --- | ---: | ---: | ---: | --- |"]
         lines += [f"| {label(f.key)} | {p.number} | {p.distance:.3f} | {p.cost:,.0f} | {_params(p.params)} |"
                   for f in panel.fronts for p in f.front]
         if panel.markers:
-            lines += ["", f"| confirmation method | runs | final image distance (lower is better) | {panel.objective} "
-                          f"({unit}, lower is better) |",
+            lines += ["", f"| confirmation method | runs | {distance} | {cost} |",
                       "| --- | ---: | ---: | ---: |"]
             lines += [f"| {label(m.key)} | {m.runs} | {_stat(m.distance, 3)} | {_stat(m.cost)} |" for m in panel.markers]
     return "\n".join(lines)
