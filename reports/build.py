@@ -216,12 +216,18 @@ def regime_markdown(table: RegimeTable) -> str:
     return "\n".join(lines)
 
 
-def regime_section(catalog: Catalog, profile: str, out: Path) -> list[Section]:
-    title = "The auto-tuner's regime: N_e at its bounds (beyond the paper)"
+def _table_section(title: str, reproduces: str, table: Callable[[], str]) -> list[Section]:
+    """A section that is its text alone (tables, no figure), or the note of what its data lacks."""
     try:
-        return [Section(title, regime_markdown(gather_regime(catalog, profile)))]
+        return [Section(title, table())]
     except MissingData as error:
-        return [_missing(title, "no paper figure: whether the auto-tuner ran inside its clips", error)]
+        return [_missing(title, reproduces, error)]
+
+
+def regime_section(catalog: Catalog, profile: str, out: Path) -> list[Section]:
+    return _table_section("The auto-tuner's regime: N_e at its bounds (beyond the paper)",
+                          "no paper figure: whether the auto-tuner ran inside its clips",
+                          lambda: regime_markdown(gather_regime(catalog, profile)))
 
 
 def elbo_regime_markdown(data: RegimeComparison) -> str:
@@ -248,11 +254,9 @@ def elbo_regime_markdown(data: RegimeComparison) -> str:
 
 
 def elbo_regime_section(catalog: Catalog, profile: str, out: Path) -> list[Section]:
-    title = f"The auto-tuner's regime: L at {profile} against the paper profile's (beyond the paper)"
-    try:
-        return [Section(title, elbo_regime_markdown(gather_elbo_regime(catalog, profile)))]
-    except MissingData as error:
-        return [_missing(title, "no paper figure: whether this profile's L is the paper profile's", error)]
+    return _table_section(f"The auto-tuner's regime: L at {profile} against the paper profile's (beyond the paper)",
+                          "no paper figure: whether this profile's L is the paper profile's",
+                          lambda: elbo_regime_markdown(gather_elbo_regime(catalog, profile)))
 
 
 def selected_markdown(table: SelectedTable) -> str:
@@ -286,11 +290,8 @@ def selected_markdown(table: SelectedTable) -> str:
 
 
 def selected_section(catalog: Catalog, profile: str, out: Path) -> list[Section]:
-    title, reproduces = "Optuna-selected values against the paper's (E2)", "the list of Sec. V-B"
-    try:
-        return [Section(title, selected_markdown(gather_selected(catalog, profile)))]
-    except MissingData as error:
-        return [_missing(title, reproduces, error)]
+    return _table_section("Optuna-selected values against the paper's (E2)", "the list of Sec. V-B",
+                          lambda: selected_markdown(gather_selected(catalog, profile)))
 
 
 def coverage_sections(catalog: Catalog, profile: str, out: Path) -> list[Section]:
