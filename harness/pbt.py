@@ -110,7 +110,8 @@ def run_pbt(target: StorageTarget, definition: StudyDefinition, profile: str, se
             tuner = tune.Tuner(
                 trainable, param_space={**domains, "member": tune.grid_search(list(range(settings.population)))},
                 # At most `concurrent` members at once: Ray has that many CPUs and each member takes one.
-                tune_config=tune.TuneConfig(scheduler=scheduler, metric="objective", mode="min",
+                # reuse_actors: an exploit resets a member's actor (its cwd too) instead of starting a process
+                tune_config=tune.TuneConfig(scheduler=scheduler, metric="objective", mode="min", reuse_actors=True,
                                             search_alg=BasicVariantGenerator(random_state=plan.seed)),
                 run_config=tune.RunConfig(name=name, storage_path=str(folder.parent), verbose=0,
                                           checkpoint_config=tune.CheckpointConfig(num_to_keep=KEEP)))
