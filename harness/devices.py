@@ -5,12 +5,12 @@ A worker on CUDA sees one GPU only (CUDA_VISIBLE_DEVICES in its environment) and
 
 from __future__ import annotations
 
+import importlib.metadata
 import os
-import re
 from collections import Counter
 from dataclasses import dataclass
 
-from rig.device import CHOICES
+from rig.config import check_device_name
 
 
 @dataclass(frozen=True)
@@ -37,8 +37,7 @@ def visible_gpus(count: int, environ: dict[str, str]) -> list[str]:
 def assign(device: str, workers: int, gpus: list[str]) -> list[WorkerDevice]:
     """`device` (auto, cpu, cuda: every GPU in turn, cuda:N: that one) for each of `workers` processes,
     given the GPUs the parent sees; ValueError (one line) for a device that is not there."""
-    if not re.fullmatch(r"auto|cpu|cuda(:\d+)?", device):
-        raise ValueError(f"--device must be {CHOICES}, got {device!r}")
+    check_device_name(device)
     if device == "cpu" or (device == "auto" and not gpus):
         return [WorkerDevice("cpu", None)] * workers
     if not gpus:
@@ -74,6 +73,14 @@ def describe(devices: list[WorkerDevice]) -> str:
 
 def for_workers(device: str, workers: int) -> list[WorkerDevice]:
     """`assign` with the GPUs this process sees."""
-    import torch  # here, so that the command line's --help does not wait for it
+    return assign(device, workers, visible_gpus(_cuda_count(device), dict(os.environ)))
 
-    return assign(device, workers, visible_gpus(torch.cuda.device_count(), dict(os.environ)))
+
+def _cuda_count(device: str) -> int:
+    """The CUDA devices torch sees; 0 without importing torch (2-3 CPU-s, in a study's parent that trains
+    nothing) where there can be none: on --device cpu, and in a CPU build of torch (version `+cpu`)."""
+    if device == "cpu" or importlib.metadata.version("torch").endswith("+cpu"):
+        return 0
+    import torch
+
+    return torch.cuda.device_count()

@@ -11,14 +11,12 @@ from __future__ import annotations
 
 import math
 import platform
-import re
 
 import torch
 
-from rig.config import TrainConfig
+from rig.config import TrainConfig, check_device_name
 from rig.vae import IMAGE_SHAPE
 
-CHOICES = "auto, cpu, cuda or cuda:N"
 FRAME_ROOM = 2.5
 """peak bytes of the frame store per live byte: it grows by half again as much, old and new side by side"""
 FRAME_BYTES = math.prod(IMAGE_SHAPE)
@@ -29,8 +27,7 @@ FRAME_SHARE = 0.5
 
 def resolve(name: str) -> str:
     """`auto`, `cpu`, `cuda` or `cuda:N` -> `cpu` or `cuda:N` that torch can use; ValueError (one line) if not."""
-    if not re.fullmatch(r"auto|cpu|cuda(:\d+)?", name):
-        raise ValueError(f"--device must be {CHOICES}, got {name!r}")
+    check_device_name(name)
     count = torch.cuda.device_count()
     if name == "auto":
         return "cuda:0" if count else "cpu"

@@ -1,4 +1,17 @@
-"""Suite-wide: the order in which pytest-xdist hands out the test files (`make test`: `-n auto --dist loadfile`)."""
+"""Suite-wide: torch's threads in each pytest-xdist worker, and the order in which the workers get the test files
+(`make test`: `-n auto --dist loadfile`)."""
+
+import os
+
+from harness.launch import THREAD_VARS, default_threads
+
+# Before any test imports torch, and inherited by the commands the tests start: torch's default of a thread per
+# core in each of `-n auto`'s workers oversubscribes the cores, and OpenMP's waiting threads burn CPU (measured on
+# 2 cores: test_trainer, test_checkpoint and test_reports_claims took 225 CPU-s so, 166 with a thread each). A
+# study's workers still get theirs from the harness, which sets these for each.
+if "PYTEST_XDIST_WORKER" in os.environ:  # a worker of `-n`, not the process that hands out the files
+    for _var in THREAD_VARS:
+        os.environ.setdefault(_var, str(default_threads(int(os.environ["PYTEST_XDIST_WORKER_COUNT"]))))
 
 LONGEST_FIRST = ("test_harness.py", "test_learning.py", "test_reports.py", "test_pbt.py", "test_harness_faults.py",
                  "test_reproduce.py")

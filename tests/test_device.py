@@ -95,3 +95,12 @@ def test_gpus_are_named_as_the_parents_cuda_visible_devices_names_them():
     assert visible_gpus(2, {"CUDA_VISIBLE_DEVICES": "3, 5"}) == ["3", "5"]
     assert visible_gpus(1, {"CUDA_VISIBLE_DEVICES": "GPU-ab12,7"}) == ["GPU-ab12"]  # torch stops at a bad entry
     assert visible_gpus(0, {"CUDA_VISIBLE_DEVICES": ""}) == []
+
+
+@pytest.mark.skipif(not torch.__version__.endswith("+cpu"), reason="a CUDA build: torch counts the GPUs")
+def test_a_studys_parent_finds_its_workers_devices_without_importing_a_cpu_build_of_torch():
+    # The parent trains nothing: importing torch would cost it 2-3 CPU-s, in every study and confirmation.
+    code = ("import sys; from harness.devices import for_workers; "
+            "print(*[d.device for d in for_workers('auto', 2)], 'torch' in sys.modules)")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert result.stdout.split() == ["cpu", "cpu", "False"], result.stderr[-2000:]

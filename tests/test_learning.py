@@ -1,11 +1,13 @@
 """It learns: on nowall, both modes reach their goals far better than a uniform random policy, and better
 than a policy that ignores the goal and drives to the arena's centre.
 
-The runs are quick's SAC, counts and epochs with a lighter VAE (`LIGHT_VAE`): this guards the learning, not
-L's faithfulness to the paper. At quick's own VAE (4,300 pretraining steps, 100 fine-tuning batches an epoch)
-a run costs twice the CPU, and nowall's final distance came out worse, not better (seeds 0 and 1, 20 eval
-episodes, mean of the last 3 epochs: fixed 1.93 and 2.46, autotune 2.25 and 2.66; here 1.44 and 1.30, 1.75
-and 1.53), so the margin over the bar (2.31) would be too thin for one seed a mode."""
+The runs are quick's SAC and counts for 12 of its 15 epochs, with a lighter VAE (`LIGHT_VAE`): this guards
+the learning, not L's faithfulness to the paper. At quick's own VAE (4,300 pretraining steps, 100 fine-tuning
+batches an epoch) a run costs twice the CPU, and nowall's final distance came out worse, not better (seeds 0
+and 1, 20 eval episodes, mean of the last 3 of 15 epochs: fixed 1.93 and 2.46, autotune 2.25 and 2.66; at the
+light VAE 1.44 and 1.30, 1.75 and 1.53), so the margin over the bar (2.31) would be too thin for one seed a
+mode. After 12 epochs at the light VAE, seeds 0-2 stood at fixed 1.76, 1.44, 1.35 and (seeds 1, 2) autotune
+1.42, 1.12; after 10, at up to 1.87."""
 
 import numpy as np
 import pytest
@@ -53,9 +55,13 @@ def cache(tmp_path_factory):
     return PretrainCache(tmp_path_factory.mktemp("pretrained"))
 
 
+EPOCHS = 12
+"""where the last 3 epochs' mean is well past the bar (docstring above); quick runs 15"""
+
+
 def quick(**values):
-    return make_config("quick", env="nowall", vae_seed=0, threads=1, eval_episodes=EVAL_EPISODES, **LIGHT_VAE,
-                       **values)
+    return make_config("quick", env="nowall", vae_seed=0, threads=1, epochs=EPOCHS, eval_episodes=EVAL_EPISODES,
+                       **LIGHT_VAE, **values)
 
 
 @pytest.fixture(scope="module")
