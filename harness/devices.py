@@ -79,8 +79,15 @@ def for_workers(device: str, workers: int) -> list[WorkerDevice]:
 def _cuda_count(device: str) -> int:
     """The CUDA devices torch sees; 0 without importing torch (2-3 CPU-s, in a study's parent that trains
     nothing) where there can be none: on --device cpu, and in a CPU build of torch (version `+cpu`)."""
-    if device == "cpu" or importlib.metadata.version("torch").endswith("+cpu"):
+    if device == "cpu" or _torch_version().endswith("+cpu"):
         return 0
     import torch
 
     return torch.cuda.device_count()
+
+
+def _torch_version() -> str:
+    try:
+        return importlib.metadata.version("torch")
+    except importlib.metadata.PackageNotFoundError:  # a build without its metadata: torch itself will tell
+        return ""

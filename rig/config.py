@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Literal, get_args
 
 Mode = Literal["autotune", "fixed"]
+Convention = Literal["reference", "per-image"]
 DEVICE_CHOICES = "auto, cpu, cuda or cuda:N"
 """what --device takes; rig.device.resolve turns it into a TrainConfig.device (here, so that a study's parent
 checks it without importing torch)"""
@@ -23,7 +24,6 @@ def check_device_name(name: str) -> None:
     """ValueError (one line) unless `name` is one of DEVICE_CHOICES."""
     if not re.fullmatch(r"auto|cpu|cuda(:\d+)?", name):
         raise ValueError(f"--device must be {DEVICE_CHOICES}, got {name!r}")
-Convention = Literal["reference", "per-image"]
 
 
 @dataclass(frozen=True)
