@@ -6,9 +6,10 @@ import os
 from harness.launch import THREAD_VARS, default_threads
 
 # Before any test imports torch, and inherited by the commands the tests start: torch's default of a thread per
-# core in each of `-n auto`'s workers oversubscribes the cores, and OpenMP's waiting threads burn CPU (measured on
-# 2 cores: test_trainer, test_checkpoint and test_reports_claims took 225 CPU-s so, 166 with a thread each). A
-# study's workers still get theirs from the harness, which sets these for each.
+# core in each of `-n auto`'s workers oversubscribes the cores, and OpenMP's waiting threads burn CPU (measured
+# alone on 2 cores under -n 2: test_harness_faults, calibrate, pretrain_cache, harness_curricula and trainer took
+# 241 s and 436 CPU-s so, 199 s and 360 CPU-s with a thread each). A study's workers still get theirs from the
+# harness, which sets these for each.
 if "PYTEST_XDIST_WORKER" in os.environ:  # a worker of `-n`, not the process that hands out the files
     for _var in THREAD_VARS:
         os.environ.setdefault(_var, str(default_threads(int(os.environ["PYTEST_XDIST_WORKER_COUNT"]))))
