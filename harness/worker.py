@@ -54,6 +54,8 @@ PARENT_POLL_S = 1.0
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
 _stopping = threading.Event()
 """set by the first stop signal: whatever the trial raises after it is the stop's, not the trial's"""
+_INTERRUPTED = (TrialState.FAIL, "interrupted; requeued", True)
+"""(state, line, interrupted) of a trial that a stop signal cut short: FAIL, then requeued"""
 _MEANWHILE = "was failed meanwhile by another worker (its heartbeat came late); its retry runs it again"
 
 # ask/tell rather than optimize, so that the claim lock covers ask(); _Heartbeat does optimize's part.
@@ -190,12 +192,12 @@ def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int, d
         except optuna.TrialPruned as pruned:
             state, line = TrialState.PRUNED, str(pruned)
         except KeyboardInterrupt:
-            state, line, interrupted = TrialState.FAIL, "interrupted; requeued", True
+            state, line, interrupted = _INTERRUPTED
         except UpdateFinishedTrialError:  # it reported to a trial that another worker failed meanwhile
             state, line = None, _MEANWHILE
         except Exception as raised:  # training, the artifact folder or the storage: the worker goes on
             if _stopping.is_set():  # raised as a stop unwound (a storage call cut short): the stop's doing
-                state, line, interrupted = TrialState.FAIL, "interrupted; requeued", True
+                state, line, interrupted = _INTERRUPTED
             else:
                 values, state, error = None, TrialState.FAIL, f"{type(raised).__name__}: {raised}"
                 line = f"failed: {error}"
