@@ -47,18 +47,22 @@ def default_threads(workers: int) -> int:
 
 def run_workers(target: StorageTarget, names: list[str], workers: int, threads: int,
                 devices: list[worker_devices.WorkerDevice] | None = None, keep_checkpoints: bool = False) -> int:
-    """Runs `workers` worker processes on the studies until all are done, worker i on devices[i] (default:
-    the CPU); the exit code: 0 when every study reached its budget, 1 when not, 128 + the signal after
-    Ctrl-C (130), SIGTERM or SIGHUP."""
+    """Runs `workers` worker processes (fewer where fewer trials are left) on the studies until all are
+    done, worker i on devices[i] (default: the CPU); the exit code: 0 when every study reached its budget, 1
+    when not, 128 + the signal after Ctrl-C (130), SIGTERM or SIGHUP."""
     devices = devices or worker_devices.assign("cpu", workers, [])
     storage = target.open()
     studies = {name: load_study(storage, name) for name in names}
     plans = {name: StudyPlan.from_study(study) for name, study in studies.items()}
     if all(_tally(studies[name]).finished(plan) for name, plan in plans.items()):
         return 0 if _summary(studies, plans) else 1
+    # No more workers than trials left (a rerun that resumes, a confirmation gaining one run): each would import
+    # torch and exit with nothing to do.
+    devices = devices[:max(1, sum(_tally(studies[name]).left(plan) for name, plan in plans.items()))]
+    workers = len(devices)
     for profile in sorted({plan.profile for plan in plans.values()}):
         print(describe(make_config(profile)), file=sys.stderr)
-    print(f"{workers} workers x {threads} thread(s) {worker_devices.describe(devices)} on {target.shown}",
+    print(f"{workers} worker{'s' if workers > 1 else ''} x {threads} thread(s) {worker_devices.describe(devices)} on {target.shown}",
           file=sys.stderr)
     started = datetime.now()
     pool = _Pool(target, names, threads, devices, keep_checkpoints)

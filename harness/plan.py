@@ -181,6 +181,13 @@ class Tally:
         # Every trial failing by an exception means the settings are broken; stop rather than loop.
         return self.done(plan) + self.running < plan.budget and self.errors < plan.budget
 
+    def left(self, plan: StudyPlan) -> int:
+        """The most trials still to run: a TPE study's budget less those done, or a planned study's WAITING and
+        RUNNING runs (a RUNNING trial may be a dead worker's, to be failed and retried)."""
+        if plan.kind != "tpe":
+            return self.waiting + self.running
+        return max(0, plan.budget - self.done(plan))
+
     def finished(self, plan: StudyPlan) -> bool:
         if plan.kind != "tpe":
             return self.waiting == 0 and self.running == 0

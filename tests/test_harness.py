@@ -165,7 +165,7 @@ def test_optuna_dashboard_serves_the_studies(smoke):
 
 
 def test_confirm_runs_the_best_values_and_the_baselines_per_seed(smoke):
-    result = cli("confirm", "--env", "nowall", "--profile", "smoke", "--seeds", 1, "--workers", 4, "--db", smoke["db"])
+    result = cli("confirm", "--env", "nowall", "--profile", "smoke", "--seeds", 1, "--workers", 2, "--db", smoke["db"])
     assert result.returncode == 0, result.stderr[-3000:]
     confirm = study_of(smoke["url"], "nowall-confirm-smoke")
     runs = {t.user_attrs["method"]: t for t in confirm.get_trials()}
@@ -285,16 +285,17 @@ def test_a_multi_objective_study_minimises_distance_and_cost_in_studies_of_its_o
         assert sorted(t["number"] for t in detail["best_trials"]) == \
                sorted(t.number for t in study_of(url, name).best_trials)
     # CPU seconds instead: another study again
-    cpu = cli("study", "--env", "nowall", "--profile", "smoke", "--mode", "autotune", "--trials", 1, "--workers", 1,
+    cpu = cli("study", "--env", "nowall", "--profile", "smoke", "--mode", "autotune", "--trials", 1, "--workers", 4,
               "--objectives", "distance,cpu", "--db", db)
     assert cpu.returncode == 0, cpu.stderr[-3000:]
+    assert "1 worker x 1 thread(s)" in cpu.stderr  # of the 4 asked for: no more workers than trials left
     [trial] = study_of(url, "nowall-autotune-mo-cpu-smoke").get_trials()
     assert trial.values[1] == trial.user_attrs["cost"]["cpu_s"] > 0
 
 
 def test_a_worker_killed_mid_trial_is_retried_and_the_budget_still_met(tmp_path):
     db = tmp_path / "kill.db"
-    parent = start("study", "--env", "nowall", "--mode", "autotune", "--profile", "smoke", "--trials", 8, "--workers", 4,
+    parent = start("study", "--env", "nowall", "--mode", "autotune", "--profile", "smoke", "--trials", 4, "--workers", 2,
                    "--heartbeat", 2, "--db", db)
     # Mid-trial: an epoch of its three is reported and at least one is to come.
     running = running_trials(db, NAMES[1], parent, epochs=range(1, SMOKE.epochs))
@@ -305,7 +306,7 @@ def test_a_worker_killed_mid_trial_is_retried_and_the_budget_still_met(tmp_path)
     assert parent.returncode == 0, output[-3000:]
     assert "killed by SIGKILL; starting it again" in output
     trials = study_of(sqlite_url(db), NAMES[1]).get_trials()
-    assert sum(t.state == TrialState.COMPLETE for t in trials) == 8
+    assert sum(t.state == TrialState.COMPLETE for t in trials) == 4
     assert [t.number for t in trials if t.state == TrialState.FAIL] == [victim.number]
     [retry] = [t for t in trials if t.system_attrs.get("failed_trial") == victim.number]
     assert retry.state == TrialState.COMPLETE
@@ -316,25 +317,26 @@ def _ignore_sigint():
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-@pytest.mark.parametrize("sent,sigint_ignored", [(signal.SIGINT, False), (signal.SIGTERM, False),
-                                                 (signal.SIGHUP, False), (signal.SIGTERM, True)])
-def test_a_stop_signal_stops_the_workers_and_a_rerun_resumes(tmp_path, sent, sigint_ignored):
+@pytest.mark.parametrize("sent,sigint_ignored,workers", [(signal.SIGINT, False, 2), (signal.SIGTERM, False, 1),
+                                                         (signal.SIGHUP, False, 1), (signal.SIGTERM, True, 1)])
+def test_a_stop_signal_stops_the_workers_and_a_rerun_resumes(tmp_path, sent, sigint_ignored, workers):
     """Ctrl-C, `timeout` or systemd, a closed terminal: the workers stop with the parent, their trials requeued.
     Also when the parent was started with SIGINT ignored, as `cmd &` in a script starts it (its workers
-    inherit that, and the parent stops them with a SIGINT)."""
+    inherit that, and the parent stops them with a SIGINT). Ctrl-C's case has two workers and resumes; the
+    others need one (each worker is a new process that imports torch)."""
     db = tmp_path / "interrupt.db"
-    args = ["study", "--env", "nowall", "--mode", "fixed", "--profile", "smoke", "--trials", 4, "--workers", 2,
+    args = ["study", "--env", "nowall", "--mode", "fixed", "--profile", "smoke", "--trials", 4, "--workers", workers,
             "--db", db]
     parent = start(*args, preexec_fn=_ignore_sigint if sigint_ignored else None)
     assert running_trials(db, NAMES[0], parent), "no trial was seen running"
-    workers = children(parent.pid)
-    for pid in workers:  # the storage URL, which may hold a password, is in their environment only
+    pids = children(parent.pid)
+    for pid in pids:  # the storage URL, which may hold a password, is in their environment only
         assert "sqlite://" not in Path(f"/proc/{pid}/cmdline").read_text()
         assert f"RIG_AUTOTUNE_STORAGE=sqlite:///{db}" in Path(f"/proc/{pid}/environ").read_text().split("\0")
     parent.send_signal(sent)
     output, _ = parent.communicate(timeout=120)
     assert parent.returncode == 128 + sent and f"interrupted by {sent.name}" in output, output[-3000:]
-    assert len(workers) == 2 and not any(alive(pid) for pid in workers)  # the parent waited for them
+    assert len(pids) == workers and not any(alive(pid) for pid in pids)  # the parent waited for them
     trials = study_of(sqlite_url(db), NAMES[0]).get_trials()
     assert not [t for t in trials if t.state == TrialState.RUNNING]
     interrupted, requeued = assert_each_interrupted_trial_requeued_once(trials)

@@ -16,12 +16,19 @@ from rig.run_dir import RunWriter
 from rig.sac import SAC
 from rig.trainer import NonFiniteLossError, image_distance, train
 from rig.vae import ConvVAE, VAETrainer
+from rig_autotune import cli
 
 TIMING = {"explore_s", "update_s", "eval_s", "vae_s", "wall_s"}
 
 
 def run_cli(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "rig_autotune", *args], capture_output=True, text=True, cwd=cwd)
+
+
+def train_here(*args):
+    """`rig-autotune train` in this process: where a test is about the run, not the process, it saves the ~6 CPU-s
+    of a new process's torch and its first optimizer (which imports torch._dynamo)."""
+    cli.main(["train", *args])
 
 
 def read_rows(path):
@@ -42,11 +49,10 @@ def test_same_seed_same_epochs_csv(tmp_path):
     assert read_rows(c / "epochs.csv")[0]["neg_elbo"] != a[0]["neg_elbo"]
 
 
-def test_run_folder_contents(tmp_path):
-    result = run_cli("train", "--profile", "smoke", "--mode", "fixed", "--n-e", "60", "--n-b", "3000",
-                     "--n-theta", "20", "--out", str(tmp_path), "--quiet")
-    assert result.returncode == 0, result.stderr
-    assert "profile smoke" in result.stderr  # the profile's values are printed with every run
+def test_run_folder_contents(tmp_path, capsys):
+    train_here("--profile", "smoke", "--mode", "fixed", "--n-e", "60", "--n-b", "3000", "--n-theta", "20",
+               "--out", str(tmp_path), "--quiet")
+    assert "profile smoke" in capsys.readouterr().err  # the profile's values are printed with every run
     config = json.loads((tmp_path / "config.json").read_text())
     assert config["mode"] == "fixed" and config["n_e"] == 60 and config["profile"] == "smoke"
     assert config["elbo_convention"] == "reference" and config["beta"] == 20.0
@@ -231,9 +237,7 @@ def test_help_explains():
 
 
 def test_nav_curriculum_switches_unannounced(tmp_path):
-    result = run_cli("train", "--env", "nav-curriculum", "--profile", "smoke", "--epochs", "7", "--out", str(tmp_path),
-                     "--quiet")
-    assert result.returncode == 0, result.stderr
+    train_here("--env", "nav-curriculum", "--profile", "smoke", "--epochs", "7", "--out", str(tmp_path), "--quiet")
     # smoke scales the switch epochs 50 and 100 by its epoch scale 0.06
     assert [r["env"] for r in read_rows(tmp_path / "epochs.csv")] == ["nowall"] * 3 + ["multiwall"] * 3 + ["multicolor"]
 
@@ -241,9 +245,7 @@ def test_nav_curriculum_switches_unannounced(tmp_path):
 @pytest.mark.parametrize("env,epochs,stages", [("push", 2, ["push"] * 2),
                                                ("robot-curriculum", 13, ["reach"] * 6 + ["push"] * 6 + ["multipush"])])
 def test_robot_training_runs(env, epochs, stages, tmp_path):
-    result = run_cli("train", "--env", env, "--profile", "smoke", "--epochs", str(epochs), "--out", str(tmp_path),
-                     "--quiet")
-    assert result.returncode == 0, result.stderr
+    train_here("--env", env, "--profile", "smoke", "--epochs", str(epochs), "--out", str(tmp_path), "--quiet")
     rows = read_rows(tmp_path / "epochs.csv")
     assert [r["env"] for r in rows] == stages
     trajectories = np.load(tmp_path / "trajectories.npz")
@@ -254,11 +256,9 @@ def test_robot_training_runs(env, epochs, stages, tmp_path):
 def test_bf16_runs_where_the_device_computes_it_natively_and_float32_with_a_note_elsewhere(native, tmp_path,
                                                                                            monkeypatch, capsys):
     from rig import precision
-    from rig_autotune import cli
 
     monkeypatch.setattr(precision, "native", lambda device: native)
-    cli.main(["train", "--profile", "smoke", "--epochs", "1", "--bf16", "--device", "cpu", "--out", str(tmp_path),
-              "--quiet"])
+    train_here("--profile", "smoke", "--epochs", "1", "--bf16", "--device", "cpu", "--out", str(tmp_path), "--quiet")
     config = json.loads((tmp_path / "config.json").read_text())
     assert config["sac_bf16"] is config["vae_bf16"] is native
     assert ("does not compute bfloat16 natively" in capsys.readouterr().err) is not native
