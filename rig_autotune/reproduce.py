@@ -14,6 +14,7 @@ cost (TRIAL_COSTS), over the cores that its workers use.
 from __future__ import annotations
 
 import os
+import signal
 import statistics
 import subprocess
 import sys
@@ -186,7 +187,7 @@ def run(steps: tuple[Step, ...], profile: str, workers: int) -> int:
             continue
         step.db.parent.mkdir(parents=True, exist_ok=True)
         started = time.perf_counter()
-        code = subprocess.run([sys.executable, "-m", *step.command]).returncode
+        code = _run_step(step.command)
         if code:
             print(f"reproduce: {step.name} stopped with exit code {code}; rerun the same command to resume "
                   f"(the step alone: python -m {' '.join(step.command)})", file=sys.stderr)
@@ -194,6 +195,21 @@ def run(steps: tuple[Step, ...], profile: str, workers: int) -> int:
         print(f"[reproduce] {step.name}: done in {clock(time.perf_counter() - started)}", file=sys.stderr)
     print(f"reproduce: every step is done; the report is {steps[-1].db}", file=sys.stderr)
     return 0
+
+
+def _run_step(command: tuple[str, ...]) -> int:
+    """The step's command, to its end. SIGTERM and SIGHUP sent to this process alone (`timeout`, `kill`) are passed
+    on, so that the step stops as it would have, its trials requeued; Ctrl-C's SIGINT reaches the step from the
+    terminal itself, so this process only waits for it (a SIGINT of its own would be the step's second)."""
+    proc = subprocess.Popen([sys.executable, "-m", *command])
+    previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, lambda signum, _: proc.send_signal(signum)),
+                signal.SIGHUP: signal.signal(signal.SIGHUP, lambda signum, _: proc.send_signal(signum)),
+                signal.SIGINT: signal.signal(signal.SIGINT, signal.SIG_IGN)}
+    try:
+        return proc.wait()
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -1,8 +1,10 @@
+import signal
 import subprocess
 import sys
 from pathlib import Path
 
 from rig_autotune.reproduce import plan, progress
+from studyrun import alive, children, running_trials
 
 
 def test_the_quick_plan_covers_every_experiment_in_order():
@@ -26,6 +28,14 @@ def test_the_report_of_a_part_of_the_plan_reads_every_db_already_in_the_folder(t
 def test_a_small_plan_runs_every_step_and_a_rerun_runs_none(tmp_path):
     args = [sys.executable, "-m", "rig_autotune.reproduce", "--profile", "smoke", "--out", str(tmp_path),
             "--workers", "2", "--envs", "nowall", "--curricula", "--no-e1", "--trials", "1", "--seeds", "1"]
+    # SIGTERM to the plan's process alone (`timeout`, `kill`) stops the step it runs, whose trials are requeued
+    stopped = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    assert running_trials(tmp_path / "nowall.db", "nowall-fixed-smoke", stopped), "no trial was seen running"
+    workers = [pid for pid in children(stopped.pid) for pid in children(pid)]
+    stopped.send_signal(signal.SIGTERM)
+    output, _ = stopped.communicate(timeout=120)
+    assert stopped.returncode == 128 + signal.SIGTERM and "interrupted by SIGTERM" in output, output[-3000:]
+    assert workers and not any(alive(pid) for pid in workers)
     first = subprocess.run(args, capture_output=True, text=True, timeout=900)
     assert first.returncode == 0, first.stderr[-2000:]
     steps = plan("smoke", tmp_path, 2, ("nowall",), (), False, 1, 1)
