@@ -9,10 +9,10 @@ SEED    := 0
 
 .PHONY: venv test bench train system-deps clean
 
-# --no-compile: Python compiles a module to bytecode when it is first imported, so the set-up skips the thousands
-# of files (most of them torch's) that no command imports; one pip run per target, with its extras. A fresh
-# `make test`'s set-up took 190 s wall so and 101 s as one run with --no-compile (148 and 81 CPU-s; 2-core EPYC).
-PIP := $(VENV)/bin/pip install --quiet --no-compile
+# One pip run per target, with its extras, and no upgrade of pip (a download). Not --no-compile: where
+# PYTHONDONTWRITEBYTECODE is set (as on this project's machines) every process would then compile every module
+# it imports (a fresh clone so had run a quarter of the suite in 21 minutes).
+PIP := $(VENV)/bin/pip install --quiet
 
 $(VENV)/bin/python:
 	python3 -m venv $(VENV)
