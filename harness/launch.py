@@ -62,25 +62,24 @@ def run_workers(target: StorageTarget, names: list[str], workers: int, threads: 
     workers = len(devices)
     for profile in sorted({plan.profile for plan in plans.values()}):
         print(describe(make_config(profile)), file=sys.stderr)
-    print(f"{workers} worker{'s' if workers > 1 else ''} x {threads} thread(s) {worker_devices.describe(devices)} on {target.shown}",
-          file=sys.stderr)
+    print(f"{workers} worker{'s' if workers > 1 else ''} x {threads} thread(s) {worker_devices.describe(devices)} "
+          f"on {target.shown}", file=sys.stderr)
     started = datetime.now()
     pool = _Pool(target, names, threads, devices, keep_checkpoints)
     progress = _Progress(studies, plans, workers)
-    try:
-        with _stop_signals():
-            while pool.poll(lambda: all(_tally(studies[n]).finished(plan) for n, plan in plans.items())):
+    with _stop_signals() as received:
+        try:
+            while not received and pool.poll(lambda: all(_tally(studies[n]).finished(p) for n, p in plans.items())):
                 progress.update()
-                time.sleep(POLL_S)
-    except _Stopped as stopped:
-        pool.stop()
+                _sleep_unless(received, POLL_S)
+        finally:
+            pool.stop()  # after a stop signal, and after an exception of the progress lines: no worker is left
+    if received:
         progress.update()
         progress.close()
-        print(f"interrupted by {stopped.signal.name}: running trials were requeued; rerun the same command to "
+        print(f"interrupted by {received[0].name}: running trials were requeued; rerun the same command to "
               "resume", file=sys.stderr)
-        return 128 + stopped.signal
-    finally:
-        pool.stop()  # an exception of the progress lines, too, must not leave the workers running
+        return 128 + received[0]
     pool.join_relays()
     progress.update()
     progress.close()
@@ -89,27 +88,31 @@ def run_workers(target: StorageTarget, names: list[str], workers: int, threads: 
     return 0 if finished else 1
 
 
-class _Stopped(Exception):
-    """A signal that stops the study: SIGINT (Ctrl-C), SIGTERM (timeout, systemd) or SIGHUP (a closed terminal)."""
-
-    def __init__(self, signum: int):
-        super().__init__(signum)
-        self.signal = signal.Signals(signum)
-
-
 @contextmanager
-def _stop_signals() -> Iterator[None]:
+def _stop_signals() -> Iterator[list[signal.Signals]]:
+    """The first stop signal that arrives inside, recorded rather than raised: an exception raised wherever the
+    signal lands (inside a storage read, say) became that code's own error, and the parent exited 1, not 128 + the
+    signal. The ones after it are ignored, so that they cannot interrupt the stopping."""
+    received: list[signal.Signals] = []
+
     def stop(signum, _frame):
-        for sig in STOP_SIGNALS:  # a second signal must not interrupt the stopping
+        for sig in STOP_SIGNALS:
             signal.signal(sig, signal.SIG_IGN)
-        raise _Stopped(signum)
+        received.append(signal.Signals(signum))
 
     previous = {sig: signal.signal(sig, stop) for sig in STOP_SIGNALS}
     try:
-        yield
+        yield received
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+
+
+def _sleep_unless(received: list, seconds: float, step: float = 0.1) -> None:
+    """time.sleep(seconds), cut short once `received` holds a signal (a handler that returns does not end a sleep)."""
+    deadline = time.monotonic() + seconds
+    while not received and time.monotonic() < deadline:
+        time.sleep(min(step, max(0.0, deadline - time.monotonic())))
 
 
 class _Pool:

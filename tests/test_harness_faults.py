@@ -291,3 +291,20 @@ def test_an_unreadable_checkpoint_is_said_in_one_line_and_the_trial_starts_over(
     [trial] = study_of(target.url, name).get_trials()
     assert trial.state == TrialState.COMPLETE and trial.user_attrs["resumed_from_epoch"] == 0
     assert checkpoints.load(checkpoint).epochs_done == SMOKE.epochs  # kept, as asked
+
+
+def test_the_parents_stop_signal_is_recorded_where_it_lands_not_raised_there():
+    """The parent reads the storage between its sleeps: a stop signal raised as an exception inside such a read
+    became the read's own error (a StorageInternalError: exit 1, not 128 + the signal), so it is only recorded;
+    the sleep ends at once, and a second signal does not interrupt the stopping."""
+    from harness.launch import _sleep_unless, _stop_signals
+
+    before = signal.getsignal(signal.SIGTERM)
+    with _stop_signals() as received:
+        os.kill(os.getpid(), signal.SIGTERM)
+        os.kill(os.getpid(), signal.SIGINT)
+        started = time.monotonic()
+        _sleep_unless(received, 60)
+        assert time.monotonic() - started < 5
+    assert received == [signal.SIGTERM]
+    assert signal.getsignal(signal.SIGTERM) is before
