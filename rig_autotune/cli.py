@@ -154,7 +154,8 @@ def _add_storage_args(p, default: str) -> None:
 
 
 def _add_worker_args(p) -> None:
-    p.add_argument("--workers", type=positive, default=4, help="worker processes (default 4; no more than trials are left)")
+    p.add_argument("--workers", type=positive, default=4,
+                   help="worker processes (default 4; no more than trials are left)")
     p.add_argument("--threads", type=positive,
                    help="threads per worker (default: cores // workers, at least 1)")
     p.add_argument("--keep-checkpoints", action="store_true",

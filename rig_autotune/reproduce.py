@@ -202,9 +202,9 @@ def _run_step(command: tuple[str, ...]) -> int:
     on, so that the step stops as it would have, its trials requeued; Ctrl-C's SIGINT reaches the step from the
     terminal itself, so this process only waits for it (a SIGINT of its own would be the step's second)."""
     proc = subprocess.Popen([sys.executable, "-m", *command])
-    previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, lambda signum, _: proc.send_signal(signum)),
-                signal.SIGHUP: signal.signal(signal.SIGHUP, lambda signum, _: proc.send_signal(signum)),
-                signal.SIGINT: signal.signal(signal.SIGINT, signal.SIG_IGN)}
+    previous = {sig: signal.signal(sig, lambda signum, _frame: proc.send_signal(signum))
+                for sig in (signal.SIGTERM, signal.SIGHUP)}
+    previous[signal.SIGINT] = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         return proc.wait()
     finally:
