@@ -38,8 +38,9 @@ system-deps:
 
 # One pytest worker per core (pytest-xdist), each taking whole test files, so that a file's module-scoped
 # fixtures (a smoke study, the reports' DBs) are built once; in tests/conftest.py's order, the longest first.
+# The 15 slowest are listed at the end, so that every run (CI's too) shows where the time goes.
 test: $(VENV)/.pbt system-deps
-	$(PY) -m pytest -q -n auto --dist loadfile --no-loadscope-reorder
+	$(PY) -m pytest -q -n auto --dist loadfile --no-loadscope-reorder --durations=15
 
 bench: $(VENV)/.bench system-deps
 	$(PY) -m benchmarks
