@@ -54,11 +54,12 @@ def run_workers(target: StorageTarget, names: list[str], workers: int, threads: 
     storage = target.open()
     studies = {name: load_study(storage, name) for name in names}
     plans = {name: StudyPlan.from_study(study) for name, study in studies.items()}
-    if all(_tally(studies[name]).finished(plan) for name, plan in plans.items()):
+    tallies = {name: _tally(study) for name, study in studies.items()}
+    if all(tallies[name].finished(plan) for name, plan in plans.items()):
         return 0 if _summary(studies, plans) else 1
     # No more workers than trials left (a rerun that resumes, a confirmation gaining one run): each would import
     # torch and exit with nothing to do.
-    devices = devices[:max(1, sum(_tally(studies[name]).left(plan) for name, plan in plans.items()))]
+    devices = devices[:max(1, sum(tallies[name].left(plan) for name, plan in plans.items()))]
     workers = len(devices)
     for profile in sorted({plan.profile for plan in plans.values()}):
         print(describe(make_config(profile)), file=sys.stderr)
