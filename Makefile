@@ -7,7 +7,7 @@ PROFILE := quick
 ENV     := nowall
 SEED    := 0
 
-.PHONY: venv test bench train system-deps clean
+.PHONY: venv bytecode test bench train system-deps clean
 
 # One pip run per target, with its extras, and no upgrade of pip (a download). Not --no-compile: where
 # PYTHONDONTWRITEBYTECODE is set (as on this project's machines) every process would then compile every module
@@ -30,7 +30,14 @@ $(VENV)/.bench: pyproject.toml | $(VENV)/bin/python
 	$(PIP) -e '.[test,bench]'
 	touch $@ $(VENV)/.installed
 
-venv: $(VENV)/.installed
+venv: $(VENV)/.installed bytecode
+
+# The project's own modules as bytecode. Where PYTHONDONTWRITEBYTECODE is set (as on this project's machines)
+# Python caches none itself, so every process (each study worker) compiled what it imports
+# of the project anew: up to 0.26 CPU-s, the whole project's compile here. compileall rewrites only what changed,
+# and a file changed since is read from its source.
+bytecode: | $(VENV)/bin/python
+	@$(PY) -m compileall -q rig harness studies reports rig_autotune experiments benchmarks
 
 # Debian libraries MuJoCo needs to render offscreen (EGL or OSMesa); a no-op once present.
 system-deps:
@@ -39,10 +46,10 @@ system-deps:
 # One pytest worker per core (pytest-xdist), each taking whole test files, so that a file's module-scoped
 # fixtures (a smoke study, the reports' DBs) are built once; in tests/conftest.py's order, the longest first.
 # The 15 slowest are listed at the end, so that every run (CI's too) shows where the time goes.
-test: $(VENV)/.pbt system-deps
+test: $(VENV)/.pbt bytecode system-deps
 	$(PY) -m pytest -q -n auto --dist loadfile --no-loadscope-reorder --durations=15
 
-bench: $(VENV)/.bench system-deps
+bench: $(VENV)/.bench bytecode system-deps
 	$(PY) -m benchmarks
 
 train: venv system-deps
@@ -130,6 +137,6 @@ reproduce: venv system-deps
 POPULATION :=
 CONCURRENT := 2
 .PHONY: pbt
-pbt: $(VENV)/.pbt system-deps
+pbt: $(VENV)/.pbt bytecode system-deps
 	$(VENV)/bin/rig-autotune pbt --env '$(ENV)' --profile '$(PROFILE)' --concurrent '$(CONCURRENT)' \
 		$(if $(POPULATION),--population '$(POPULATION)') $(WHERE)
