@@ -71,13 +71,17 @@ elbo-diversity: venv system-deps
 # The paper's figures and tables at PROFILE from the study DBs: DB=... (several, space-separated), else
 # ENV's own DB when ENV= is on the command line (ENV.db, as `make study` wrote it), else every *.db here;
 # or STORAGE=url. Into OUT/figures/*.png|pdf and OUT/REPORT.md (default OUT: here, beside the DBs).
+# BEFORE='results/quick-v1/*.db' (patterns): an earlier reproduction's DBs, whose claims the report sets beside these,
+# with what changed in the profile between them (`make reproduce` takes it too).
 DB  :=
 OUT :=
+BEFORE :=
+BEFORE_ARG = $(if $(BEFORE),--before $(foreach d,$(wildcard $(BEFORE)),'$(d)'))
 GIVEN_ENV  = $(if $(filter command line,$(origin ENV)),$(ENV))
 REPORT_DB  = $(or $(DB),$(if $(STORAGE),,$(if $(GIVEN_ENV),$(GIVEN_ENV).db)))
 report: venv
 	$(PY) -m reports --profile '$(PROFILE)' $(if $(REPORT_DB),--db $(foreach d,$(REPORT_DB),'$(d)')) \
-		$(if $(OUT),--out '$(OUT)')
+		$(if $(OUT),--out '$(OUT)') $(BEFORE_ARG)
 
 # Experiment E2, the Optuna studies (harness/, studies/ENV.py): ENV's TPE studies (MODE both, fixed or
 # autotune), TRIALS COMPLETE (or PRUNED) trials each (default: the definition's 40) shared by WORKERS processes, in
@@ -130,7 +134,7 @@ dashboard: venv
 # E3), E4's curricula. Hours at quick on 2 cores: run it in parts; a rerun resumes where it stopped.
 .PHONY: reproduce
 reproduce: venv system-deps
-	$(PY) -m rig_autotune.reproduce --profile '$(PROFILE)' --workers '$(WORKERS)'
+	$(PY) -m rig_autotune.reproduce --profile '$(PROFILE)' --workers '$(WORKERS)' $(BEFORE_ARG)
 
 # Population-based training over N_e, N_b, N_theta (harness/pbt.py, Ray Tune): POPULATION members (default
 # the TPE study's 40 trials) of a trial's epochs each, CONCURRENT at once, into <env>-pbt-<profile> in DB.

@@ -16,6 +16,10 @@ parser.add_argument("--storage", nargs="*", default=[url for url in [os.environ.
                          f"{STORAGE_VAR} if set)")
 parser.add_argument("--profile", choices=tuple(PROFILES), default="quick",
                     help="the profile whose studies are reported (default: quick)")
+parser.add_argument("--before", nargs="*", default=[],
+                    help="the DBs of an earlier reproduction at the same profile's name (e.g. results/quick-v1/*.db, "
+                         "before the profile changed): REPORT.md then sets their claims beside these, with what "
+                         "changed in the profile")
 parser.add_argument("--out", type=Path, default=Path("."),
                     help="writes OUT/REPORT.md and OUT/figures/ (default: the current folder, beside its DBs, as "
                          "results/PROFILE/ holds them)")

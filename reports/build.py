@@ -20,7 +20,7 @@ import optuna
 from harness.definition import LIMITED_BASELINES, count_scale
 from harness.storage import check_writable, local_dbs, shown_url
 from reports.catalog import Catalog, open_catalog, pruned_count
-from reports.claims import ALPHA, ClaimsTable, gather_claims
+from reports.claims import ALPHA, ClaimsChange, ClaimsTable, gather_claims, gather_claims_change
 from reports.draw import draw_bands, draw_coverage, draw_history, draw_importances, draw_pareto, draw_schedules
 from reports.gather import (AT_BOUND, BandFigure, CoverageFigure, MissingData, ParetoFigure, RegimeComparison,
                             RegimeTable, SelectedTable, Source, TotalsTable, coverage_envs, gather_comparison,
@@ -183,8 +183,32 @@ def claims_markdown(table: ClaimsTable) -> str:
     return "\n".join(lines)
 
 
-def claims_section(catalog: Catalog, profile: str, out: Path) -> list[Section]:
-    return [Section("The paper's claims", claims_markdown(gather_claims(catalog, profile)))]
+def claims_change_markdown(change: ClaimsChange, dbs: list[str]) -> str:
+    fields = "; ".join(f"`{name}` {before} → {now}" for name, before, now in change.changed) or \
+        "none of its fields (the runs' own seeds, counts and ξ aside)"
+    lines = [f"The claims of an earlier reproduction at profile {change.profile} (`--before`: "
+             f"{', '.join(f'`{db}`' for db in dbs)}) beside this one's, decided by the rules above. What changed in "
+             f"the profile between the two, as their runs recorded it: {fields}. A verdict whose auto-tuned runs sat "
+             f"at a bound in more than {AT_BOUND:.0%} of their epochs compared the bounds, not the method.", "",
+             "| claim | before | now |", "| --- | --- | --- |"]
+    for before, now in change.rows:
+        cells = [c.verdict + (" on the data so far" if c.missing and c.evidence else "") +
+                 (f". {c.bounds}" if c.bounds else "") for c in (before, now)]
+        lines.append(f"| {now.id} | {cells[0]} | {cells[1]} |")
+    lines += ["", "| env | auto-tuning's epochs with N_e at a bound: before | now |", "| --- | --- | --- |"]
+    lines += [f"| {env} | {_percent(before)} | {_percent(now)} |" for env, before, now in change.shares]
+    return "\n".join(lines)
+
+
+def claims_section(catalog: Catalog, profile: str, out: Path, before: list[str] = ()) -> list[Section]:
+    """The claims; with `before` (an earlier reproduction's DBs) also its claims beside these."""
+    now = gather_claims(catalog, profile)
+    sections = [Section("The paper's claims", claims_markdown(now))]
+    if before:
+        change = gather_claims_change(open_catalog(list(before)), catalog, profile, now)
+        sections.append(Section("The claims before and after a change of the profile (beyond the paper)",
+                                claims_change_markdown(change, list(before))))
+    return sections
 
 
 def _l(value: float | None) -> str:
@@ -192,7 +216,11 @@ def _l(value: float | None) -> str:
 
 
 def _share(count: int, epochs: int) -> str:
-    return f"{count / epochs:.0%}" if epochs else "–"
+    return _percent(count / epochs if epochs else None)
+
+
+def _percent(share: float | None) -> str:
+    return "–" if share is None else f"{share:.0%}"
 
 
 def regime_markdown(table: RegimeTable) -> str:
@@ -441,16 +469,17 @@ def pareto_section(catalog: Catalog, profile: str, out: Path) -> list[Section]:
 
 
 SECTIONS: tuple[Callable[[Catalog, str, Path], list[Section]], ...] = (
-    claims_section, regime_section, elbo_regime_section, elbo_sections, comparison_section, counts_section,
+    regime_section, elbo_regime_section, elbo_sections, comparison_section, counts_section,
     selected_section, coverage_sections, curriculum_sections, optuna_sections, pareto_section, schedule_section,
 )
-"""the claims first, with the regime their verdicts depend on, then the paper's order: E1, E2, E3, E4, then
+"""after the claims (claims_section), the regime their verdicts depend on, then the paper's order: E1, E2, E3, E4, then
 Optuna's plots and what goes beyond the paper"""
 
 
-def build(dbs: list[str], profile: str, out: Path, urls: list[str] = ()) -> list[Section]:
-    """Writes out/figures/* and out/REPORT.md from SQLite files `dbs` and storage URLs `urls`; the
-    sections written. ValueError, with nothing written, if `out` cannot be written or no DB given can be read."""
+def build(dbs: list[str], profile: str, out: Path, urls: list[str] = (), before: list[str] = ()) -> list[Section]:
+    """Writes out/figures/* and out/REPORT.md from SQLite files `dbs` and storage URLs `urls` (and, beside the
+    claims, those of an earlier reproduction's DBs `before`); the sections written. ValueError, with nothing
+    written, if `out` cannot be written or no DB given can be read."""
     check_writable(out, "--out")
     catalog = open_catalog(dbs, urls)
     if (dbs or urls) and not catalog.read:
@@ -465,7 +494,8 @@ def build(dbs: list[str], profile: str, out: Path, urls: list[str] = ()) -> list
     for link in re.findall(rf"\]\((figures/[^)/]+\.(?:{'|'.join(FORMATS)}))\)", report_md.read_text()) \
             if report_md.exists() else []:
         (out / link).unlink(missing_ok=True)
-    sections = [s for make in SECTIONS for s in make(catalog, profile, out)]
+    sections = claims_section(catalog, profile, out, before) + [s for make in SECTIONS
+                                                                for s in make(catalog, profile, out)]
     report_md.write_text(_header(catalog, bool(dbs or urls), profile) + "".join(
         f"\n## {s.title}\n\n{s.text}\n" for s in sections))
     return sections
@@ -499,7 +529,7 @@ def main(args) -> None:
     dbs = list(args.db or []) if args.db is not None or urls else list(map(str, local_dbs()))
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     start = time.perf_counter()
-    sections = build(dbs, args.profile, args.out, urls)
+    sections = build(dbs, args.profile, args.out, urls, args.before)
     drawn = sum(len(s.files) for s in sections)
     notes = sum("**Not drawn:**" in s.text for s in sections)
     read = ", ".join([*dbs, *map(shown_url, urls)]) or "no DB"

@@ -31,7 +31,7 @@ from harness.plan import Tally
 from reports.gather import (AT_BOUND, PAPER_ENVS, ROBOT_PANELS, BandFigure, MissingData, Stat, TotalsRow,
                             gather_curriculum, gather_elbo_classes, gather_elbo_robot, gather_regime, gather_totals,
                             harness_studies, stage_ends)
-from reports.catalog import Catalog
+from reports.catalog import Catalog, complete_runs
 from rig.envs import CURRICULA
 
 REPRODUCED, PARTLY, NOT_REPRODUCED, INCONCLUSIVE, NO_DATA = ("reproduced", "partly", "not reproduced", "inconclusive",
@@ -451,3 +451,55 @@ def gather_claims(catalog: Catalog, profile: str) -> ClaimsTable:
     return ClaimsTable(profile, (_c1(catalog, profile), _c2(catalog, profile), _c3(found, missing, shares),
                                  _c4(found, missing, count_scale(profile), shares), _c5(found, missing, shares),
                                  _c6(catalog, profile, shares)))
+
+
+RUN_FIELDS = frozenset({"env", "mode", "seed", "vae_seed", "xi", "n_e", "n_b", "n_theta", "threads", "device"})
+"""the config fields a run sets for itself (its env, method, seed and counts, where it ran), not its profile's"""
+
+
+@dataclass(frozen=True)
+class ClaimsChange:
+    """The claims of an earlier run of the reproduction at this profile's name (say, before its profile changed)
+    beside this one's, decided by the same rules."""
+
+    profile: str
+    changed: tuple[tuple[str, str, str], ...]
+    """the profile's config fields whose values differ: (field, before, now); a field only one of them recorded
+    (added to the code between them) is left out"""
+    shares: tuple[tuple[str, float | None, float | None], ...]
+    """per env: the share of auto-tuning's epochs with N_e at a bound, before and now (None: no such runs)"""
+    rows: tuple[tuple[Claim, Claim], ...]
+    """each claim, before and now"""
+
+
+def _configs(catalog: Catalog, profile: str) -> dict[str, dict]:
+    """A config per env: the first COMPLETE run's of its confirmation study, else of a TPE study."""
+    found: dict[str, dict] = {}
+    for kind in ("confirm", "tpe"):
+        for curricula in (False, True):
+            for env, refs in harness_studies(catalog, profile, kind, curricula).items():
+                for run in (run for ref in refs for run in complete_runs(ref) if "config" in run.attrs):
+                    found.setdefault(env, run.attrs["config"])
+                    break
+    return found
+
+
+def _shown(value) -> str:
+    return f"{value:,}" if isinstance(value, int) and not isinstance(value, bool) else \
+        str(tuple(value)) if isinstance(value, list) else str(value)
+
+
+def gather_claims_change(before: Catalog, catalog: Catalog, profile: str, now: ClaimsTable) -> ClaimsChange:
+    """`now` (gather_claims of `catalog`) beside the claims of `before`, the profile's fields that changed
+    between the two (compared env by env) and the share of auto-tuned epochs at a bound in each."""
+    old, new = _configs(before, profile), _configs(catalog, profile)
+    changed = {}
+    for env in (env for env in new if env in old):
+        for name in sorted((set(old[env]) & set(new[env])) - RUN_FIELDS):
+            if old[env][name] != new[env][name]:
+                changed.setdefault(name, (_shown(old[env][name]), _shown(new[env][name])))
+    shares_before, shares_now = _at_bound(before, profile), _at_bound(catalog, profile)
+    return ClaimsChange(profile, tuple((name, *values) for name, values in changed.items()),
+                        tuple((env, shares_before.get(env), shares_now.get(env))
+                              for env in dict.fromkeys([*shares_before, *shares_now])),
+                        tuple(zip(gather_claims(before, profile).claims, now.claims)))

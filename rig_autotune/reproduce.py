@@ -80,8 +80,9 @@ class Step:
 
 def plan(profile: str, out: Path, workers: int, envs: tuple[str, ...] = E2_ENVS,
          curricula: tuple[str, ...] = E4_CURRICULA, e1: bool = True, trials: int | None = None,
-         seeds: int | None = None) -> tuple[Step, ...]:
-    """The steps at `profile` into folder `out`; `trials` and `seeds` shrink the studies (tests)."""
+         seeds: int | None = None, before: tuple[str, ...] = ()) -> tuple[Step, ...]:
+    """The steps at `profile` into folder `out`; `trials` and `seeds` shrink the studies (tests); `before`: an
+    earlier reproduction's DBs, whose claims the report sets beside these."""
     steps, cost = [], TRIAL_COSTS.get(profile)
     if e1:
         e1_profile = elbo_diversity.PROFILES[profile]
@@ -116,7 +117,8 @@ def plan(profile: str, out: Path, workers: int, envs: tuple[str, ...] = E2_ENVS,
                               seeds, runs, profile, cost and cost.epoch_s * scaled_epochs(definition, profile)))
     # Every DB in `out` too: a plan run in parts (--envs push) reports on what the earlier parts stored.
     dbs = sorted({str(step.db) for step in steps} | {str(db) for db in out.glob("*.db")})
-    steps.append(Step("the report", ("reports", "--profile", profile, "--out", str(out), "--db", *dbs),
+    steps.append(Step("the report", ("reports", "--profile", profile, "--out", str(out), "--db", *dbs,
+                                     *(("--before", *before) if before else ())),
                       out / "REPORT.md", (), 0))
     return tuple(steps)
 
@@ -223,12 +225,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--no-e1", action="store_true", help="leave out E1")
     parser.add_argument("--trials", type=positive, help="TPE trials per study (default: the definitions', 40)")
     parser.add_argument("--seeds", type=positive, help="confirmation seeds per method (default: the definitions', 10)")
+    parser.add_argument("--before", nargs="*", default=[],
+                        help="an earlier reproduction's DBs at this profile's name (e.g. results/quick-v1/*.db): the "
+                             "report sets their claims beside these")
     parser.add_argument("--dry-run", action="store_true", help="print the plan and its progress, run nothing")
     args = parser.parse_args(argv)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     out = args.out or RESULTS_DIR / args.profile
     steps = plan(args.profile, out, args.workers, tuple(args.envs), tuple(args.curricula), not args.no_e1,
-                 args.trials, args.seeds)
+                 args.trials, args.seeds, tuple(args.before))
     try:
         if args.dry_run:
             states = [progress(step, args.profile) for step in steps]

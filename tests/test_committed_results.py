@@ -13,6 +13,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = Path("results/quick")
+BEFORE = Path("results/quick-v1")
+"""the reproduction before quick's profile changed, whose claims the report sets beside today's (`make reproduce
+PROFILE=quick BEFORE='results/quick-v1/*.db'`)"""
 
 
 def _undated(report: Path) -> list[str]:
@@ -21,9 +24,11 @@ def _undated(report: Path) -> list[str]:
 
 @pytest.mark.skipif(not (ROOT / RESULTS / "REPORT.md").exists(), reason="no committed results/quick")
 def test_make_report_rewrites_the_committed_report_from_the_committed_dbs(tmp_path):
-    dbs = sorted(str(p.relative_to(ROOT)) for p in (ROOT / RESULTS).glob("*.db"))
+    dbs, before = ([str(p.relative_to(ROOT)) for p in sorted((ROOT / folder).glob("*.db"))]
+                   for folder in (RESULTS, BEFORE))
     result = subprocess.run([sys.executable, "-m", "reports", "--profile", "quick", "--out", str(tmp_path),
-                             "--db", *dbs], cwd=ROOT, capture_output=True, text=True, timeout=900)
+                             "--db", *dbs, *(["--before", *before] if before else [])], cwd=ROOT,
+                            capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, result.stderr[-2000:]
     assert _undated(tmp_path / "REPORT.md") == _undated(ROOT / RESULTS / "REPORT.md")
     assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == \

@@ -28,8 +28,9 @@ from harness.prepare import prepare_confirm, prepare_tpe
 from harness.storage import resolve
 from harness.worker import work
 from reports import gather
-from reports.build import build
-from reports.claims import INCONCLUSIVE, NO_DATA, NOT_REPRODUCED, PARTLY, REPRODUCED, gather_claims
+from reports.build import build, claims_section
+from reports.claims import (INCONCLUSIVE, NO_DATA, NOT_REPRODUCED, PARTLY, REPRODUCED, gather_claims,
+                            gather_claims_change)
 from reports.catalog import complete_runs, open_catalog, pruned_count
 from reports.draw import draw_bands, draw_coverage, draw_history, draw_importances, draw_pareto, draw_schedules
 from reports.style import label
@@ -324,6 +325,32 @@ def test_a_confirmation_study_short_of_its_plan_is_named_and_its_claims_are_on_t
     assert f"`nav-curriculum-confirm-{PROFILE}`: {done} of {done + 3} planned runs complete" in claims["C6"].missing
     assert claims["C6"].evidence and "make reproduce" in claims["C6"].missing
     assert "planned runs" not in claims["C3"].missing  # nowall's confirmation ran all of its plan
+
+
+def test_an_earlier_reproductions_claims_stand_beside_these_with_what_changed_in_the_profile(dbs, catalog, tmp_path):
+    # "before": nowall alone, as if its runs had had 7 VAE fine-tuning batches an epoch where smoke has 5
+    before = tmp_path / "nowall.db"
+    with sqlite3.connect(dbs["nowall"]) as source, sqlite3.connect(before) as copy:
+        source.backup(copy)
+        changed = copy.execute("UPDATE trial_user_attributes SET value_json = replace(value_json, "
+                               "'\"vae_batches\": 5,', '\"vae_batches\": 7,') WHERE key = 'config'").rowcount
+    assert changed
+    now = gather_claims(catalog, PROFILE)
+    change = gather_claims_change(open_catalog([str(before)]), catalog, PROFILE, now)
+    assert change.changed == (("vae_batches", "7", "5"),)
+    assert [(b.id, n) for b, n in change.rows] == [(c.id, c) for c in now.claims]
+    verdicts = {b.id: (b.verdict, n.verdict) for b, n in change.rows}
+    assert verdicts["C1"][0] == verdicts["C6"][0] == NO_DATA  # nowall.db holds neither E1 nor a curriculum
+    assert all(verdicts[c][0] == verdicts[c][1] for c in ("C3", "C4", "C5"))  # the same nowall runs
+    regime = {r.env: r.bounds.share for r in gather.gather_regime(catalog, PROFILE).rows if r.method == "optuna-best-xi"}
+    assert ("nowall", regime["nowall"], regime["nowall"]) in change.shares
+    sections = claims_section(catalog, PROFILE, tmp_path, [str(before)])
+    assert [s.title for s in sections] == ["The paper's claims",
+                                           "The claims before and after a change of the profile (beyond the paper)"]
+    assert "`vae_batches` 7 → 5" in sections[1].text and str(before) in sections[1].text
+    assert "| claim | before | now |" in sections[1].text
+    assert "| env | auto-tuning's epochs with N_e at a bound: before | now |" in sections[1].text
+    assert len(claims_section(catalog, PROFILE, tmp_path)) == 1  # no --before, no such section
 
 
 DISTANCE_AXIS = "eval image distance to goal, lower is better\n(‖x_T − x_g‖₂ over 6912 values in [0, 1])"
