@@ -21,6 +21,7 @@ from optuna.artifacts import FileSystemArtifactStore
 from optuna.trial import TrialState
 
 from experiments import elbo_diversity as e1
+from experiments import pruning_cost
 from harness import pbt
 from harness.definition import LIMITED_BASELINES, Counts, scaled_counts
 from harness.plan import PLAN_ATTR, StudyPlan
@@ -351,6 +352,34 @@ def test_an_earlier_reproductions_claims_stand_beside_these_with_what_changed_in
     assert "| claim | before | now |" in sections[1].text
     assert "| env | auto-tuning's epochs with N_e at a bound: before | now |" in sections[1].text
     assert len(claims_section(catalog, PROFILE, tmp_path)) == 1  # no --before, no such section
+
+
+def test_pruning_cost_sums_each_studys_trials_and_takes_its_own_dbs_confirmation(dbs, tmp_path):
+    pruned = tmp_path / "pruned.db"
+    target = resolve(None, str(pruned), None, None, must_exist=False)
+    [name] = prepare_tpe(target, load("nowall"), ["autotune"], PROFILE, 3, 30, pruner="median")
+    study = optuna.load_study(study_name=name, storage=target.url)
+    xi = optuna.distributions.FloatDistribution(0.1, 2.0, log=True)
+    for state, value, cpu_s in ((TrialState.COMPLETE, 2.0, 5.0), (TrialState.PRUNED, None, 1.5)):
+        study.add_trial(optuna.create_trial(state=state, value=value, params={"xi": 0.5}, distributions={"xi": xi},
+                                            user_attrs={"cost": {"cpu_s": cpu_s}}))
+    rows = pruning_cost.gather_pruning_cost((open_catalog([str(dbs["nowall"])]), open_catalog([str(pruned)])),
+                                            "nowall", PROFILE)
+    totals = {r.method: r.objective for r in gather.gather_totals(open_catalog([str(dbs["nowall"])]), PROFILE).rows}
+    assert [(r.db, r.mode, r.pruner) for r in rows] == [(str(dbs["nowall"]), "fixed", "none"),
+                                                         (str(dbs["nowall"]), "autotune", "none"),
+                                                         (str(pruned), "autotune", "median")]
+    for row in rows[:2]:
+        stored = trials(dbs["nowall"], row.study)
+        assert (row.complete, row.pruned, row.budget) == (2, 0, 2)
+        assert row.best == min(t.values[0] for t in stored)
+        assert row.cpu_s == pytest.approx(sum(t.user_attrs["cost"]["cpu_s"] for t in stored))
+        assert row.confirmed == totals[f"optuna-best-{'xi' if row.mode == 'autotune' else 'fixed'}"]
+    mine = rows[2]
+    assert (mine.complete, mine.pruned, mine.budget, mine.best, mine.cpu_s, mine.confirmed) == (1, 1, 3, 2.0, 6.5, None)
+    table = pruning_cost.pruning_markdown(rows)
+    assert table.startswith("| DB | study | pruner | trials: complete + pruned / budget | best objective | CPU-s |")
+    assert f"| `{pruned}` | together | | 1 + 1 / 3 | | 6 | " in table
 
 
 DISTANCE_AXIS = "eval image distance to goal, lower is better\n(‖x_T − x_g‖₂ over 6912 values in [0, 1])"
