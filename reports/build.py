@@ -200,14 +200,14 @@ def claims_change_markdown(change: ClaimsChange, dbs: list[str]) -> str:
     return "\n".join(lines)
 
 
-def claims_section(catalog: Catalog, profile: str, out: Path, before: list[str] = ()) -> list[Section]:
+def claims_section(catalog: Catalog, profile: str, out: Path, before: Catalog | None = None) -> list[Section]:
     """The claims; with `before` (an earlier reproduction's DBs) also its claims beside these."""
     now = gather_claims(catalog, profile)
     sections = [Section("The paper's claims", claims_markdown(now))]
-    if before:
-        change = gather_claims_change(open_catalog(list(before)), catalog, profile, now)
+    if before is not None:
+        change = gather_claims_change(before, catalog, profile, now)
         sections.append(Section("The claims before and after a change of the profile (beyond the paper)",
-                                claims_change_markdown(change, list(before))))
+                                claims_change_markdown(change, list(before.read))))
     return sections
 
 
@@ -487,6 +487,10 @@ def build(dbs: list[str], profile: str, out: Path, urls: list[str] = (), before:
     if catalog.read and profile not in catalog.profiles:
         held = ", ".join(catalog.profiles) or "none"
         raise ValueError(f"the DBs hold no study at profile {profile}; their profiles: {held} (pass --profile)")
+    earlier = open_catalog(list(before)) if before else None
+    if earlier is not None and profile not in earlier.profiles:
+        why = earlier.problems[0] if not earlier.read else f"they hold no study at profile {profile}"
+        raise ValueError(f"--before: {why}".replace("`", ""))
     (out / "figures").mkdir(parents=True, exist_ok=True)
     # A figure not drawn this time must not linger from an earlier run. The earlier REPORT.md links
     # every file that run wrote; anything else in figures/ is the user's.
@@ -494,8 +498,8 @@ def build(dbs: list[str], profile: str, out: Path, urls: list[str] = (), before:
     for link in re.findall(rf"\]\((figures/[^)/]+\.(?:{'|'.join(FORMATS)}))\)", report_md.read_text()) \
             if report_md.exists() else []:
         (out / link).unlink(missing_ok=True)
-    sections = claims_section(catalog, profile, out, before) + [s for make in SECTIONS
-                                                                for s in make(catalog, profile, out)]
+    sections = claims_section(catalog, profile, out, earlier) + [s for make in SECTIONS
+                                                                 for s in make(catalog, profile, out)]
     report_md.write_text(_header(catalog, bool(dbs or urls), profile) + "".join(
         f"\n## {s.title}\n\n{s.text}\n" for s in sections))
     return sections

@@ -478,9 +478,9 @@ def _configs(catalog: Catalog, profile: str) -> dict[str, dict]:
     for kind in ("confirm", "tpe"):
         for curricula in (False, True):
             for env, refs in harness_studies(catalog, profile, kind, curricula).items():
-                for run in (run for ref in refs for run in complete_runs(ref) if "config" in run.attrs):
+                run = next((run for ref in refs for run in complete_runs(ref) if "config" in run.attrs), None)
+                if run is not None:
                     found.setdefault(env, run.attrs["config"])
-                    break
     return found
 
 

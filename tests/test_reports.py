@@ -345,13 +345,19 @@ def test_an_earlier_reproductions_claims_stand_beside_these_with_what_changed_in
     assert all(verdicts[c][0] == verdicts[c][1] for c in ("C3", "C4", "C5"))  # the same nowall runs
     regime = {r.env: r.bounds.share for r in gather.gather_regime(catalog, PROFILE).rows if r.method == "optuna-best-xi"}
     assert ("nowall", regime["nowall"], regime["nowall"]) in change.shares
-    sections = claims_section(catalog, PROFILE, tmp_path, [str(before)])
+    sections = claims_section(catalog, PROFILE, tmp_path, open_catalog([str(before)]))
     assert [s.title for s in sections] == ["The paper's claims",
                                            "The claims before and after a change of the profile (beyond the paper)"]
     assert "`vae_batches` 7 → 5" in sections[1].text and str(before) in sections[1].text
     assert "| claim | before | now |" in sections[1].text
     assert "| env | auto-tuning's epochs with N_e at a bound: before | now |" in sections[1].text
     assert len(claims_section(catalog, PROFILE, tmp_path)) == 1  # no --before, no such section
+    empty = tmp_path / "empty.db"
+    optuna.storages.RDBStorage(f"sqlite:///{empty}")  # an Optuna DB without a study
+    for bad, why in ((tmp_path / "absent.db", "does not exist"), (empty, "they hold no study at profile smoke")):
+        with pytest.raises(ValueError, match=f"^--before: .*{why}"):
+            build([str(dbs["nowall"])], PROFILE, tmp_path / "out", before=[str(bad)])
+        assert not (tmp_path / "out" / "REPORT.md").exists()
 
 
 def test_pruning_cost_sums_each_studys_trials_and_takes_its_own_dbs_confirmation(dbs, tmp_path):
