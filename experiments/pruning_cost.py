@@ -1,8 +1,9 @@
 """What pruning saves: the TPE studies of one env in DBs whose studies differ by their pruner, side by side.
 
 For each DB, each TPE study of ENV at PROFILE (over fixed counts and over xi): its pruner, trials COMPLETE and
-PRUNED against the budget, the best objective, the CPU seconds of all its trials (their `cost.cpu_s`, a
-pruned trial's up to where it stopped) and its wall time; then the DB's confirmation of the two best
+PRUNED against the budget, the best objective, the CPU seconds its trials recorded (`cost.cpu_s`, a pruned
+trial's up to where it stopped; the epochs of attempts that were interrupted record none, and are counted) and
+its wall time; then the DB's confirmation of the two best
 (`rig-autotune confirm`), mean +- std over the fresh seeds. Printed as a Markdown table.
 
     python -m experiments.pruning_cost --db results/quick/nowall.db results/pruning/nowall.db
@@ -40,7 +41,10 @@ class StudyCost:
     best: float | None
     """the least objective of its COMPLETE trials (None: none yet)"""
     cpu_s: float
-    """the CPU seconds of all its trials, pruned and failed ones up to where they stopped"""
+    """the CPU seconds its trials recorded (a pruned one's up to where it stopped)"""
+    uncounted_epochs: int
+    """epochs whose CPU is not in cpu_s: an attempt that was interrupted (stopped or killed) records no cost, and
+    the epochs it saved open its retry's series, which counts only its own"""
     spans: tuple[tuple[datetime, datetime], ...]
     """each ended trial's start and end"""
     confirmed: Stat | None
@@ -65,10 +69,15 @@ def gather_pruning_cost(catalogs: tuple[Catalog, ...], env: str, profile: str) -
                 sum(t.state == TrialState.PRUNED for t in trials), ref.plan["budget"],
                 min(t.values[0] for t in done) if done else None,
                 sum(t.user_attrs.get("cost", {}).get("cpu_s", 0.0) for t in trials),
+                sum(t.user_attrs.get("resumed_from_epoch", 0) for t in trials if t.state != TrialState.FAIL),
                 tuple((t.datetime_start, t.datetime_complete) for t in trials
                       if t.datetime_start and t.datetime_complete),
                 confirmed.get(OPTUNA_BEST[mode])))
     return tuple(rows)
+
+
+def _cpu(seconds: float, uncounted: int) -> str:
+    return f"{seconds:,.0f}" + (f" (+ {uncounted} epochs of interrupted attempts)" if uncounted else "")
 
 
 def _wall(spans) -> str:
@@ -95,9 +104,10 @@ def pruning_markdown(rows: tuple[StudyCost, ...]) -> str:
             confirmed = "–" if r.confirmed is None else \
                 f"{r.confirmed.mean:.2f} ± {r.confirmed.std:.2f} (n={len(r.confirmed.values)})"
             lines.append(f"| `{db}` | `{r.study}` | {r.pruner} | {r.complete} + {r.pruned} / {r.budget} | {best} | "
-                         f"{r.cpu_s:,.0f} | {_wall(r.spans)} | {confirmed} |")
+                         f"{_cpu(r.cpu_s, r.uncounted_epochs)} | {_wall(r.spans)} | {confirmed} |")
         lines.append(f"| `{db}` | together | | {sum(r.complete for r in mine)} + {sum(r.pruned for r in mine)} / "
-                     f"{sum(r.budget for r in mine)} | | {sum(r.cpu_s for r in mine):,.0f} | "
+                     f"{sum(r.budget for r in mine)} | | "
+                     f"{_cpu(sum(r.cpu_s for r in mine), sum(r.uncounted_epochs for r in mine))} | "
                      f"{_wall([span for r in mine for span in r.spans])} | |")
     return "\n".join(lines)
 
