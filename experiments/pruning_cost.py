@@ -2,9 +2,9 @@
 
 For each DB, each TPE study of ENV at PROFILE (over fixed counts and over xi): its pruner, trials COMPLETE and
 PRUNED against the budget, the best objective, the CPU seconds its trials recorded (`cost.cpu_s`, a pruned
-trial's up to where it stopped; the epochs of attempts that were interrupted record none, and are counted) and
-its wall time; then the DB's confirmation of the two best
-(`rig-autotune confirm`), mean +- std over the fresh seeds. Printed as a Markdown table.
+trial's up to where it stopped; attempts that were interrupted record none, so their epochs are counted apart),
+its wall time, and the DB's confirmation of its best value (`rig-autotune confirm`), mean +- std over the fresh
+seeds. Printed as a Markdown table.
 
     python -m experiments.pruning_cost --db results/quick/nowall.db results/pruning/nowall.db
 
