@@ -202,9 +202,11 @@ def _scaled_counts(scale: float) -> dict:
 # A profile changes sizes and counts only. `quick` scales every count of the paper by 1/10 (N_e, N_b,
 # N_theta, their bounds, warm-up, the VAE's fine-tuning batches, and through count_scale the auto-tuned
 # counts) and shrinks the networks and batches, so that one run costs a few core-minutes. Its VAE still
-# trains enough that L is the paper profile's within 2x at every stage (SPEC 6; results/quick/REPORT.md's
-# regime table): pretraining on 3,000 goal images for 100 passes is 4,300 steps, 61% of the paper's 7,031
-# (1,000 images for 25 passes left L 2-7x the paper's, and the clips decided the rule). A search's trials
+# trains enough that L is the paper profile's within 2x (SPEC 6; results/quick/REPORT.md's regime table) after
+# pretraining on every env, and through the paper runs' measured epochs but multiwall's last two (2.02 and 2.06
+# at 10% and 12% of the run): pretraining on 3,000 goal images for 100 passes is 4,300 steps, 61% of the paper's
+# 7,031 (1,000 images for 25 passes left L 2-7x the paper's, and the clips decided the rule). 200 fine-tuning
+# batches an epoch would bring multiwall to 1.77-1.87 there, for 20 CPU-s an epoch against 11 (seed 0, cached VAE). A search's trials
 # share one pretraining (StudyPlan.vae_seed), so its cost hardly counts there. At that size the point still
 # learns to reach its goals on nowall (tests/test_learning.py).
 # `smoke` is a few seconds, for tests: its counts are the smallest that exercise every path, so only
