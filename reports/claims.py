@@ -74,6 +74,8 @@ class Claim:
 class ClaimsTable:
     profile: str
     claims: tuple[Claim, ...]
+    at_bound: tuple[tuple[str, float], ...] = ()
+    """per env, the share of its auto-tuned confirmation epochs with N_e at a bound (what `bounds` is decided on)"""
 
 
 @dataclass
@@ -450,7 +452,7 @@ def gather_claims(catalog: Catalog, profile: str) -> ClaimsTable:
     shares = _at_bound(catalog, profile)
     return ClaimsTable(profile, (_c1(catalog, profile), _c2(catalog, profile), _c3(found, missing, shares),
                                  _c4(found, missing, count_scale(profile), shares), _c5(found, missing, shares),
-                                 _c6(catalog, profile, shares)))
+                                 _c6(catalog, profile, shares)), tuple(shares.items()))
 
 
 RUN_FIELDS = frozenset({"env", "mode", "seed", "vae_seed", "xi", "n_e", "n_b", "n_theta", "threads", "device"})
@@ -478,9 +480,10 @@ def _configs(catalog: Catalog, profile: str) -> dict[str, dict]:
     for kind in ("confirm", "tpe"):
         for curricula in (False, True):
             for env, refs in harness_studies(catalog, profile, kind, curricula).items():
-                run = next((run for ref in refs for run in complete_runs(ref) if "config" in run.attrs), None)
+                run = None if env in found else \
+                    next((run for ref in refs for run in complete_runs(ref) if "config" in run.attrs), None)
                 if run is not None:
-                    found.setdefault(env, run.attrs["config"])
+                    found[env] = run.attrs["config"]
     return found
 
 
@@ -498,8 +501,9 @@ def gather_claims_change(before: Catalog, catalog: Catalog, profile: str, now: C
         for name in sorted((set(old[env]) & set(new[env])) - RUN_FIELDS):
             if old[env][name] != new[env][name]:
                 changed.setdefault(name, (_shown(old[env][name]), _shown(new[env][name])))
-    shares_before, shares_now = _at_bound(before, profile), _at_bound(catalog, profile)
+    then = gather_claims(before, profile)
+    shares_before, shares_now = dict(then.at_bound), dict(now.at_bound)
     return ClaimsChange(profile, tuple((name, *values) for name, values in changed.items()),
                         tuple((env, shares_before.get(env), shares_now.get(env))
                               for env in dict.fromkeys([*shares_before, *shares_now])),
-                        tuple(zip(gather_claims(before, profile).claims, now.claims)))
+                        tuple(zip(then.claims, now.claims)))
