@@ -9,24 +9,31 @@ SEED    := 0
 
 .PHONY: venv bytecode test bench train system-deps clean
 
-# One pip run per target, with its extras, and no upgrade of pip (a download). Not --no-compile: where
-# PYTHONDONTWRITEBYTECODE is set (as on this project's machines) every process would then compile every module
-# it imports (a fresh clone so had run a quarter of the suite in 21 minutes).
-PIP := $(VENV)/bin/pip install --quiet
+# One install per target, with its extras, by uv: it installs what pip would (the same versions) in a quarter of
+# the time (a fresh machine's whole set: 41 s against pip's 140 s). uv reads no pip configuration, so it is given
+# pip's find-links (PIP_FIND_LINKS, else pip's configuration), where a machine may keep wheels (this project's
+# machines: torch's CPU build). --compile-bytecode: where PYTHONDONTWRITEBYTECODE is set (as on this project's
+# machines) every process would otherwise compile every module it imports (a fresh clone so had run a quarter of
+# the suite in 21 minutes).
+PIP = UV_FIND_LINKS="$$(echo $${PIP_FIND_LINKS:-$$($(VENV)/bin/pip config get global.find-links 2>/dev/null)} | tr ' ' ,)" \
+	$(VENV)/bin/uv pip install --python $(PY) --compile-bytecode --quiet
 
 $(VENV)/bin/python:
 	python3 -m venv $(VENV)
 
-$(VENV)/.installed: pyproject.toml | $(VENV)/bin/python
+$(VENV)/bin/uv: | $(VENV)/bin/python
+	$(VENV)/bin/pip install --quiet 'uv>=0.9'
+
+$(VENV)/.installed: pyproject.toml | $(VENV)/bin/uv
 	$(PIP) -e '.[test]'
 	touch $@
 
 # Ray Tune for `make pbt` and its test; `make test` takes it too, so that the suite runs tests/test_pbt.py.
-$(VENV)/.pbt: pyproject.toml | $(VENV)/bin/python
+$(VENV)/.pbt: pyproject.toml | $(VENV)/bin/uv
 	$(PIP) -e '.[test,pbt]'
 	touch $@ $(VENV)/.installed
 
-$(VENV)/.bench: pyproject.toml | $(VENV)/bin/python
+$(VENV)/.bench: pyproject.toml | $(VENV)/bin/uv
 	$(PIP) -e '.[test,bench]'
 	touch $@ $(VENV)/.installed
 

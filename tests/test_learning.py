@@ -1,12 +1,17 @@
-"""It learns: on nowall, both modes reach their goals far better than a uniform random policy, and better
-than a policy that ignores the goal and drives to the arena's centre.
+"""It learns: on nowall, SAC reaches its goals far better than a uniform random policy, and better than a
+policy that ignores the goal and drives to the arena's centre.
 
-The runs are quick's SAC and counts for 12 of its 15 epochs, with a lighter VAE (`LIGHT_VAE`): this guards
+One run, in autotune mode at a xi whose counts (N_e = N_theta ~520 -> ~280) bracket the fixed mode's 300: the
+two modes train the same SAC, VAE and relabelling and differ only in where the counts come from, which
+tests/test_trainer.py and tests/test_harness.py check exactly for both, so a second run in fixed mode (~90
+CPU-s) would guard nothing more.
+
+The run is quick's SAC and counts for 12 of its 15 epochs, with a lighter VAE (`LIGHT_VAE`): this guards
 the learning, not L's faithfulness to the paper. At quick's own VAE (4,300 pretraining steps, 100 fine-tuning
 batches an epoch) a run costs twice the CPU, and nowall's final distance came out worse, not better (seeds 0
 and 1, 20 eval episodes, mean of the last 3 of 15 epochs: fixed 1.93 and 2.46, autotune 2.25 and 2.66; at the
-light VAE 1.44 and 1.30, 1.75 and 1.53), so the margin over the bar (2.31) would be too thin for one seed a
-mode. After 12 epochs at the light VAE, seeds 0-2 stood at fixed 1.76, 1.44, 1.35 and (seeds 1, 2) autotune
+light VAE 1.44 and 1.30, 1.75 and 1.53), so the margin over the bar (2.31) would be too thin for one seed.
+After 12 epochs at the light VAE, seeds 0-2 stood at fixed 1.76, 1.44, 1.35 and (seeds 1, 2) autotune
 1.42, 1.12; after 10, at up to 1.87."""
 
 import numpy as np
@@ -14,7 +19,6 @@ import pytest
 
 from rig.config import make_config
 from rig.envs import make_env
-from rig.pretrain_cache import PretrainCache
 from rig.trainer import train
 
 pytestmark = pytest.mark.slow
@@ -25,8 +29,8 @@ XI = 2.0
 """at the light VAE's L (~2,400 after pretraining, falling to ~1,400) N_e = xi * L * s runs ~520 -> ~280, inside
 the clips, near the fixed mode's 300; the paper's 0.608 gives too few updates to learn in 15 epochs"""
 EVAL_EPISODES = 20
-"""eval episodes an epoch (quick: 5): the last 3 epochs' mean is then over 60 goals, so one seed a mode tells
-learning from luck"""
+"""eval episodes an epoch (quick: 5): the last 3 epochs' mean is then over 60 goals, so one seed tells learning
+from luck"""
 
 
 def final_distance(epochs, last=3):
@@ -49,12 +53,6 @@ def baseline_distance(policy, episodes=50, seed=0):
     return float(np.mean(finals))
 
 
-@pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    """One pretrained VAE for every run here, as a search's trials share one (vae_seed)."""
-    return PretrainCache(tmp_path_factory.mktemp("pretrained"))
-
-
 EPOCHS = 12
 """where the last 3 epochs' mean is well past the bar (docstring above); quick runs 15"""
 
@@ -73,15 +71,9 @@ def baselines():
     return min(0.5 * random, centre)
 
 
-def test_fixed_mode_learns_on_nowall(baselines, cache):
-    # The quick profile's counts (N_e = N_theta = 300, N_b = 30,000).
-    distance = final_distance(train(quick(mode="fixed", seed=0), pretrain_cache=cache).epochs)
-    assert distance < baselines, (distance, baselines)
-
-
-def test_autotune_mode_learns_and_follows_the_elbo(baselines, cache):
+def test_autotune_mode_learns_and_follows_the_elbo(baselines):
     config = quick(mode="autotune", xi=XI, seed=0)
-    epochs = train(config, pretrain_cache=cache).epochs
+    epochs = train(config).epochs
     for previous, current in zip(epochs, epochs[1:]):
         scaled = XI * previous.neg_elbo * config.count_scale
         assert current.n_theta == min(max(int(scaled), config.n_min), config.n_max)
