@@ -95,7 +95,8 @@ report: venv
 # DB (default ENV.db) or STORAGE (a SQLAlchemy URL, e.g. postgresql://user:pw@host/db, handed to
 # the command in its environment, so that neither make's echo nor `ps` shows a password). Reruns
 # resume and never pass the budget. `worker` joins STUDY (names, space-separated) from another machine;
-# `confirm` runs the confirmation study once both TPE studies are done; `dashboard` serves optuna-dashboard
+# `confirm` runs the confirmation study once both TPE studies are done (METHODS=optuna-best-fixed,optuna-best-xi:
+# only those of its methods, the rest on a rerun without it); `dashboard` serves optuna-dashboard
 # on 127.0.0.1:PORT. OBJECTIVES=distance,cost (or distance,cpu) makes multi-objective TPE studies of their
 # own, <env>-<mode>-mo-cost-<profile>, minimising the image distance and the run's gradient updates + env
 # steps (or CPU seconds); `make report` draws their Pareto fronts. BF16=1 creates studies whose trials run
@@ -107,6 +108,7 @@ report: venv
 # epoch's image distance; PRUNED trials count towards TRIALS); the default, none, runs every trial to its
 # end, as the methods compare at equal budgets.
 MODE    := both
+METHODS :=
 OBJECTIVES :=
 BF16    :=
 FORCE   :=
@@ -131,7 +133,7 @@ worker: venv system-deps
 
 confirm: venv system-deps
 	$(VENV)/bin/rig-autotune confirm --env '$(ENV)' --profile '$(PROFILE)' --workers '$(WORKERS)' \
-		$(if $(OBJECTIVES),--objectives '$(OBJECTIVES)') $(if $(BF16),--bf16) $(WHERE)
+		$(if $(OBJECTIVES),--objectives '$(OBJECTIVES)') $(if $(BF16),--bf16) $(if $(METHODS),--methods '$(METHODS)') $(WHERE)
 
 dashboard: venv
 	$(VENV)/bin/rig-autotune dashboard --port '$(PORT)' $(if $(GIVEN_ENV),--env '$(GIVEN_ENV)') $(WHERE)

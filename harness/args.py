@@ -50,3 +50,11 @@ def port(text: str) -> int:
     if value > 65535:
         raise argparse.ArgumentTypeError(f"must be a TCP port, 1 to 65535, got {value}")
     return value
+
+
+def comma_names(text: str) -> tuple[str, ...]:
+    """An argparse type: comma-separated names, none empty."""
+    found = tuple(name.strip() for name in text.split(","))
+    if not all(found):
+        raise argparse.ArgumentTypeError(f"comma-separated names, none empty, got {text!r}")
+    return found

@@ -79,11 +79,12 @@ def xi_range_line(neg_elbo: float, plan: StudyPlan) -> str:
 
 
 def prepare_confirm(target: StorageTarget, definition: StudyDefinition, profile: str, seeds: int,
-                    heartbeat_s: int, bf16: bool = False) -> str:
+                    heartbeat_s: int, bf16: bool = False, methods: tuple[str, ...] = ()) -> str:
     """The confirmation study's name, with every planned run enqueued: for each seed, the best values of
     both TPE studies (which must have reached their budgets) or the definition's given values, each
     limited baseline, and where the storage holds the env's PBT study its best member's schedule
-    (pbt-best). A study confirmed before the PBT study existed gains its runs on a rerun."""
+    (pbt-best); only `methods` of those where it names some. A study confirmed before the PBT study
+    existed, or for fewer methods, gains the runs on a rerun."""
     storage = target.open()
     if definition.given is not None:
         names = GIVEN
@@ -92,12 +93,17 @@ def prepare_confirm(target: StorageTarget, definition: StudyDefinition, profile:
         names = OPTUNA_BEST
         values = {mode: _best_params(storage, study_name(definition.env, mode, profile), definition, profile)
                   for mode in ("fixed", "autotune")}
-    methods = [(names[mode], mode, values[mode], None) for mode in ("fixed", "autotune")]
-    methods += [(b.name, "fixed", _params(b.counts), None) for b in definition.baselines]
+    planned = [(names[mode], mode, values[mode], None) for mode in ("fixed", "autotune")]
+    planned += [(b.name, "fixed", _params(b.counts), None) for b in definition.baselines]
     pbt = _pbt_best(storage, definition, profile)
-    methods += [(PBT_BEST, "fixed", *pbt)] if pbt is not None else []
+    planned += [(PBT_BEST, "fixed", *pbt)] if pbt is not None else []
+    unknown = [m for m in methods if m not in {p[0] for p in planned}]
+    if unknown:
+        raise ValueError(f"--methods {','.join(unknown)}: the confirmation of {definition.env} here runs "
+                         f"{', '.join(p[0] for p in planned)}")
     runs = [{"method": method, "mode": mode, "seed": seed, "params": params, "schedule": schedule}
-            for seed in definition.confirm_seeds[:seeds] for method, mode, params, schedule in methods]
+            for seed in definition.confirm_seeds[:seeds] for method, mode, params, schedule in planned
+            if not methods or method in methods]
     name = study_name(definition.env, "confirm", profile)
     plan = StudyPlan.create(definition, "confirm", None, profile, len(runs), heartbeat_s, bf16=bf16)
     with target.lock().held():
@@ -116,11 +122,11 @@ def prepare_confirm(target: StorageTarget, definition: StudyDefinition, profile:
             if trial is None:
                 study.enqueue_trial(run["params"], user_attrs=attrs)
             elif (_planned_params(trial), trial.user_attrs.get("schedule")) != (run["params"], run["schedule"]):
-                planned = _described(_planned_params(trial), trial.user_attrs.get("schedule"))
-                raise ValueError(f"study {name} already ran {run['method']} with {planned}, but the best "
+                ran = _described(_planned_params(trial), trial.user_attrs.get("schedule"))
+                raise ValueError(f"study {name} already ran {run['method']} with {ran}, but the best "
                                  f"is now {_described(run['params'], run['schedule'])}; use another --db to confirm "
                                  f"the new values")
-        if stored is not None and stored.budget < len(runs):  # --seeds adds runs
+        if stored is not None and stored.budget < len(runs):  # --seeds or --methods adds runs
             study.set_user_attr(PLAN_ATTR, dataclasses.replace(stored, budget=len(runs)).to_attr())
             _say_budget(name, stored.budget, len(runs), "planned runs")
     return name

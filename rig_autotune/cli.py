@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 import studies
-from harness.args import STORAGE_VAR, OneLineParser, fail, port, positive
+from harness.args import STORAGE_VAR, OneLineParser, comma_names, fail, port, positive
 from harness.choices import PRUNERS
 from rig.config import PROFILES, describe, make_config
 
@@ -227,6 +227,9 @@ def _add_confirm(subparsers) -> None:
     _add_study_env_arg(p)
     p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
     p.add_argument("--seeds", type=positive, help="runs per method (default: the definition's, 10)")
+    p.add_argument("--methods", type=comma_names, default=(), metavar="NAMES",
+                   help="only these methods, comma-separated (e.g. optuna-best-fixed,optuna-best-xi: a second study's "
+                        "best values, where the baselines ran in another DB); a rerun without it adds the rest")
     _add_objectives_arg(p)
     _add_bf16_arg(p)
     p.add_argument("--heartbeat", type=positive, default=30, help="as for study (default 30)")
@@ -363,7 +366,7 @@ def _confirm(args) -> None:
     try:
         # With given values (the curricula) nothing needs to exist before; otherwise the TPE studies do.
         devices, target = _devices_and_storage(args, must_exist=definition.given is None)
-        name = prepare_confirm(target, definition, args.profile, seeds, args.heartbeat, args.bf16)
+        name = prepare_confirm(target, definition, args.profile, seeds, args.heartbeat, args.bf16, args.methods)
     except ValueError as error:
         fail(str(error))
     _run_workers(target, [name], args, devices)

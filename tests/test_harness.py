@@ -198,6 +198,31 @@ def test_confirm_rerun_while_runs_still_wait_adds_and_changes_nothing(smoke, tmp
     assert snapshot(study_of(sqlite_url(db), name)) == before
 
 
+def test_confirm_of_some_methods_runs_only_those_and_a_rerun_without_adds_the_rest(smoke, tmp_path):
+    from harness.prepare import prepare_confirm
+
+    db = tmp_path / "copy.db"
+    with sqlite3.connect(smoke["db"]) as source, sqlite3.connect(db) as copy:
+        source.backup(copy)
+    url, target = sqlite_url(db), resolve("nowall", str(db), None, None, must_exist=True)
+    with pytest.raises(ValueError, match="--methods optuna-best-x: the confirmation of nowall here runs "
+                                         "optuna-best-fixed, optuna-best-xi, limited-exploration"):
+        prepare_confirm(target, load("nowall"), "smoke", 2, 30, methods=("optuna-best-fixed", "optuna-best-x"))
+    assert "nowall-confirm-smoke" not in optuna.get_all_study_names(url)  # refused before anything was written
+    best = ("optuna-best-fixed", "optuna-best-xi")
+    name = prepare_confirm(target, load("nowall"), "smoke", 2, 30, methods=best)
+    study = study_of(url, name)
+    assert study.user_attrs["plan"]["budget"] == 4
+    assert [(t.user_attrs["method"], t.user_attrs["seed"]) for t in study.get_trials()] == \
+           [(method, seed) for seed in (1000, 1001) for method in best]
+    first = snapshot(study)[1]
+    prepare_confirm(target, load("nowall"), "smoke", 2, 30)  # all five methods: the other three join
+    study = study_of(url, name)
+    assert study.user_attrs["plan"]["budget"] == 10 and snapshot(study)[1][:4] == first
+    assert sorted(t.user_attrs["method"] for t in study.get_trials()[4:]) == \
+           sorted(["limited-exploration", "limited-buffer", "limited-updates"] * 2)
+
+
 def add_pbt_study(url, members):
     """A PBT study as harness.pbt records it: per member its objective and its lineage's counts of every
     epoch in the paper's units (the series holds them in smoke's, the params the last epoch's)."""
@@ -427,6 +452,8 @@ def _other_sqlite(path):
     (["study", "--storage", "postgresql://rig:secret@127.0.0.1:1/rig"], None, "cannot connect to storage"),
     (["study", "--db", "{tmp}/no/such/folder.db"], None, "does not exist"),
     (["confirm", "--profile", "smoke", "--db", "{tmp}/a.db"], None, "does not exist; run `rig-autotune study` first"),
+    (["confirm", "--methods", "optuna-best-xi,", "--db", "{tmp}/a.db"], None,
+     "argument --methods: comma-separated names, none empty, got 'optuna-best-xi,'"),
     (["worker", "--study", "nowall-fixed-quick", "--db", "{tmp}/folder"], _other_sqlite, "not an Optuna storage"),
 ])
 def test_bad_input_is_one_line_exit_2_and_changes_nothing(tmp_path, args, prepare, message):
