@@ -18,6 +18,7 @@ over shared seeds, the correlation a paired test uses.
 
 from __future__ import annotations
 
+import gc
 from dataclasses import dataclass
 
 import numpy as np
@@ -135,7 +136,13 @@ def _count(whys: list[str], total: int, word: str) -> str:
 
 
 def _holm(pvalues: list[float]) -> tuple[list[bool], list[float]]:
-    reject, adjusted, _, _ = multipletests(pvalues, alpha=ALPHA, method="holm")
+    # statsmodels' Holm ends with gc.collect() (for its large arrays), a full collection of this process's heap:
+    # 137 ms a call where torch, Optuna and matplotlib are loaded. Frozen objects are left out of it (0.05 ms).
+    gc.freeze()
+    try:
+        reject, adjusted, _, _ = multipletests(pvalues, alpha=ALPHA, method="holm")
+    finally:
+        gc.unfreeze()
     return list(reject), list(adjusted)
 
 

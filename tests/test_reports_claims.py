@@ -185,7 +185,7 @@ def dbs(tmp_path_factory) -> dict[str, Path]:
 
 @pytest.fixture(scope="module")
 def claims(dbs) -> dict[str, dict]:
-    """Each DB's claims by id (statsmodels' Holm collects garbage on every call: seconds in a big process)."""
+    """Each DB's claims by id."""
     return {key: {c.id: c for c in gather_claims(open_catalog([str(db)]), PROFILE).claims} for key, db in dbs.items()}
 
 
