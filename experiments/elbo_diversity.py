@@ -44,14 +44,15 @@ from optuna.distributions import CategoricalDistribution
 from optuna.trial import TrialState
 from torch.nn import functional as F
 
+from experiments.attrs import ELBO_DIVERSITY_ATTR as STUDY_ATTR
+from experiments.attrs import ROBOT_VARIABLES
 from harness.args import OneLineParser, fail, positive
 from harness.storage import default_db, resolve
 from rig.config import PROFILES as TRAIN_PROFILES
 from rig.config import make_config
-from rig.vae import IMAGE_SHAPE, ConvVAE, ElboTerms, VAETrainer
+from rig.conventions import IMAGE_SHAPE
+from rig.vae import ConvVAE, ElboTerms, VAETrainer
 
-STUDY_ATTR = "elbo_diversity"
-"""the study user attribute that marks an E1 study and holds its settings"""
 DEFAULT_DB = default_db("elbo-diversity")
 """in the current folder, beside the studies' default DBs"""
 DATASETS = ("mnist", "fashion-mnist", "digits")
@@ -74,15 +75,6 @@ class Setting:
 SETTINGS = (Setting(5.0, 4), Setting(1.0, 4), Setting(1.0, 2))
 """the paper's (beta, z) combinations"""
 
-ROBOT_VARIABLES: dict[str, tuple[float, ...]] = {
-    # Degrees, top-down to grazing, orbiting the default camera's lookat (the workspace's middle): from
-    # above it sees the whole arm move, tilted down to the horizon less of it (pixel std over 300 goal
-    # images 55.7, 41.8, 26.6, 12.2 at seed 0).
-    "camera_elevation": (-90.0, -70.0, -45.0, -20.0),
-    # Pixel std 14.3, 19.4, 26.6; beyond 1.0 the hand's goals leave the default camera's view (26.9 at 1.5).
-    "workspace_scale": (0.25, 0.5, 1.0),
-}
-"""RobotEnv("reach", ...) parameters of the robot half and their values"""
 
 
 @dataclass(frozen=True)

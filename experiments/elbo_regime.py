@@ -28,6 +28,7 @@ import optuna
 from optuna.trial import TrialState
 
 import studies
+from experiments.attrs import ELBO_REGIME_ATTR as STUDY_ATTR
 from harness.args import OneLineParser, fail, positive
 from harness.storage import resolve
 from rig.config import PROFILES, make_config
@@ -35,8 +36,6 @@ from rig.device import cpu_name
 
 ENVS = ("nowall", "multiwall", "push", "multipush")
 """the envs of E2, whose paper results name an xi"""
-STUDY_ATTR = "elbo_regime"
-"""the study user attribute that marks a regime study: {"profile": ...}"""
 DEFAULT_DB = Path("results/quick/elbo-regime.db")
 DEFAULT_RUNS = Path("results/elbo-regime")
 

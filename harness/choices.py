@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from typing import Literal, get_args
 
+from harness.definition import count_scale
+
 OBJECTIVES: dict[str, str] = {
     "distance": "final image distance",
     "cost": "SAC gradient updates + env steps (paper units)",
@@ -15,6 +17,13 @@ optuna-dashboard shows): the mean eval image distance over the last epochs; the 
 plus exploration env steps (warm-up and evaluation steps excluded) in the paper's units, i.e. the
 profile's counts / count_scale, as N_e, N_b and N_theta are searched; the CPU seconds of the trial's
 process (all its threads). Every one is minimised."""
+
+
+def cost_value(name: str, cost: dict, profile: str) -> float:
+    """Objective `name` (cost or cpu) of a run at `profile`, from its `cost` user attribute."""
+    if name == "cost":
+        return (cost["grad_updates"] + cost["env_steps"]) / count_scale(profile)
+    return float(cost["cpu_s"])
 
 Pruner = Literal["none", "median", "hyperband"]
 PRUNERS: tuple[str, ...] = get_args(Pruner)

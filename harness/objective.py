@@ -32,7 +32,8 @@ import numpy as np
 import optuna
 from optuna.artifacts import FileSystemArtifactStore, upload_artifact
 
-from harness.definition import TPE_METHODS, Counts, count_scale, scaled_counts
+from harness.choices import cost_value
+from harness.definition import TPE_METHODS, Counts, scaled_counts
 from harness.plan import StudyPlan
 from rig.checkpoint import TrainerState
 from rig.config import TrainConfig, make_config
@@ -103,13 +104,6 @@ def objective_values(plan: StudyPlan, image_distances: list[float], cost: dict) 
     """The trial's values, one per objective of the plan, in its order."""
     return [objective(image_distances, plan.objective_epochs) if name == "distance" else
             cost_value(name, cost, plan.profile) for name in plan.objectives]
-
-
-def cost_value(name: str, cost: dict, profile: str) -> float:
-    """Objective `name` (cost or cpu) of a run at `profile`, from its `cost` user attribute."""
-    if name == "cost":
-        return (cost["grad_updates"] + cost["env_steps"]) / count_scale(profile)
-    return float(cost["cpu_s"])
 
 
 class Recorder:

@@ -18,8 +18,8 @@ from optuna.artifacts.exceptions import ArtifactNotFound
 from optuna.storages import RDBStorage
 from optuna.trial import TrialState
 
-from experiments.elbo_diversity import STUDY_ATTR as ELBO_ATTR
-from experiments.elbo_regime import STUDY_ATTR as REGIME_ATTR
+from experiments.attrs import ELBO_DIVERSITY_ATTR as ELBO_ATTR
+from experiments.attrs import ELBO_REGIME_ATTR as REGIME_ATTR
 from harness.plan import PLAN_ATTR
 from harness.storage import ARTIFACTS_ATTR, resolve, shown_url
 

@@ -14,15 +14,14 @@ from typing import Mapping, Sequence
 import gymnasium as gym
 import numpy as np
 
-from experiments.elbo_diversity import ROBOT_VARIABLES
-from harness.choices import OBJECTIVES
+from experiments.attrs import ROBOT_VARIABLES
+from harness.choices import OBJECTIVES, cost_value
 from harness.definition import (GIVEN, LIMITED_BASELINES, OPTUNA_BEST, PBT_BEST, PBT_METHOD, TPE_METHODS,
                                 PaperResult, count_scale)
-from harness.objective import cost_value
 from harness.plan import DISTANCE_ONLY
 from reports.catalog import Catalog, Run, StudyRef, complete_runs, load_trajectories, pruned_count
 from rig.envs import CURRICULA, ENV_IDS
-from rig.vae import CONVENTIONS, IMAGE_SHAPE
+from rig.conventions import CONVENTIONS, IMAGE_SHAPE
 from studies import load
 
 PAPER_ENVS = ("push", "multipush", "nowall", "multiwall")

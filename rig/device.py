@@ -15,7 +15,7 @@ import platform
 import torch
 
 from rig.config import TrainConfig, check_device_name
-from rig.vae import IMAGE_SHAPE
+from rig.conventions import IMAGE_SHAPE
 
 FRAME_ROOM = 2.5
 """peak bytes of the frame store per live byte: it grows by half again as much, old and new side by side"""

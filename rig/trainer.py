@@ -30,7 +30,8 @@ from rig.device import frames_device
 from rig.envs import env_schedule, make_env
 from rig.pretrain_cache import Pretrained, PretrainCache, key
 from rig.sac import SAC
-from rig.vae import IMAGE_SHAPE, ConvVAE, ElboTerms, VAETrainer
+from rig.conventions import IMAGE_SHAPE
+from rig.vae import ConvVAE, ElboTerms, VAETrainer
 
 
 class NonFiniteLossError(RuntimeError):

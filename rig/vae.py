@@ -25,29 +25,9 @@ import torch
 from torch import nn
 
 from rig import precision
+from rig.conventions import CONVENTIONS, IMAGE_SHAPE
 
-IMAGE_SHAPE = (3, 48, 48)
 MIN_LOGVAR = math.log(1e-3)
-
-
-@dataclass(frozen=True)
-class ElboConvention:
-    """The weight w of the reconstruction term in L = w * SSE + beta * KL, per phase."""
-
-    name: str
-    """`reference` or `per-image`"""
-    pretrain_weight: float
-    """w while pretraining on goal images (the reference's pretraining batch, 64)"""
-    online_weight: float
-    """w while fine-tuning on the buffer each epoch (the reference's online batch, 128)"""
-    test_weight: float
-    """w of the measured L that drives the rule (the reference's test batch, 128)"""
-
-
-CONVENTIONS = {
-    "reference": ElboConvention("reference", pretrain_weight=64, online_weight=128, test_weight=128),
-    "per-image": ElboConvention("per-image", pretrain_weight=1, online_weight=1, test_weight=1),
-}
 
 
 @dataclass(frozen=True)

@@ -50,6 +50,13 @@ def test_a_bad_argument_is_refused_before_torch_optuna_matplotlib(args, message)
     assert line == "exit 2 []" and message in stderr
 
 
+def test_a_report_loads_no_torch():
+    """A report reads the DB and draws: the trainer's libraries are not among what it loads (2 CPU-s a report)."""
+    code = "import sys, reports.build, reports.draw; print(sorted(m for m in ('torch', 'rig.vae') if m in sys.modules))"
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert result.stdout.strip() == "[]", result.stderr[-2000:]
+
+
 def test_the_report_answers_help_and_a_bad_profile_before_its_libraries():
     assert run("reports", "--help")[0] == "exit 0 []"
     line, stderr = run("reports", "--profile", "nosuch")

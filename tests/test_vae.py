@@ -5,7 +5,8 @@ import torch
 
 from torch.nn import functional as F
 
-from rig.vae import CONVENTIONS, ConvVAE, VAETrainer, elbo_terms, to_tensor
+from rig.conventions import CONVENTIONS
+from rig.vae import ConvVAE, VAETrainer, elbo_terms, to_tensor
 
 
 def test_shapes_and_range():
