@@ -57,14 +57,17 @@ def test_the_dashboard_opens_the_db_written_last_in_the_current_folder(tmp_path,
         cli_main(["dashboard"])
     assert stopped.value.code == 2 and "no database (*.db) in" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+    # Times set, not "now": the kernel stamps a file from a coarse clock that may lag time.time() by a tick.
+    now = time.time()
     for age, name in enumerate(("multiwall", "nowall", "push")):  # push written first, multiwall last
         (tmp_path / f"{name}.db").touch()
-        os.utime(tmp_path / f"{name}.db", (time.time() - 100 * age,) * 2)
+        os.utime(tmp_path / f"{name}.db", (now - 100 * age,) * 2)
     assert local_dbs() == [Path("multiwall.db"), Path("nowall.db"), Path("push.db")]
     assert latest_db() == Path("multiwall.db")
-    os.utime(tmp_path / "push.db", None)
+    os.utime(tmp_path / "push.db", (now + 10,) * 2)
     assert latest_db() == Path("push.db")
     (tmp_path / "nowall.db-wal").touch()  # a running study writes its WAL file first
+    os.utime(tmp_path / "nowall.db-wal", (now + 20,) * 2)
     assert latest_db() == Path("nowall.db")
 
 
