@@ -205,6 +205,8 @@ def test_confirm_of_some_methods_runs_only_those_and_a_rerun_without_adds_the_re
     with sqlite3.connect(smoke["db"]) as source, sqlite3.connect(db) as copy:
         source.backup(copy)
     url, target = sqlite_url(db), resolve("nowall", str(db), None, None, must_exist=True)
+    if "nowall-confirm-smoke" in optuna.get_all_study_names(url):  # test_confirm_runs_... made it in the fixture's DB
+        optuna.delete_study(study_name="nowall-confirm-smoke", storage=url)
     with pytest.raises(ValueError, match="--methods optuna-best-x: the confirmation of nowall here runs "
                                          "optuna-best-fixed, optuna-best-xi, limited-exploration"):
         prepare_confirm(target, load("nowall"), "smoke", 2, 30, methods=("optuna-best-fixed", "optuna-best-x"))
