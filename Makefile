@@ -10,7 +10,7 @@ SEED    := 0
 .PHONY: venv bytecode test bench train system-deps clean
 
 # One install per target, with its extras, by uv: it installs what pip would (the same versions) in a quarter of
-# the time (a fresh machine's whole set: 41 s against pip's 140 s). uv reads no pip configuration, so it is given
+# the time (a fresh machine's whole venv: 38 s against pip's ~150 s). uv reads no pip configuration, so it is given
 # pip's find-links (PIP_FIND_LINKS, else pip's configuration), where a machine may keep wheels (this project's
 # machines: torch's CPU build). --compile-bytecode: where PYTHONDONTWRITEBYTECODE is set (as on this project's
 # machines) every process would otherwise compile every module it imports (a fresh clone so had run a quarter of

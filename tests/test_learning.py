@@ -1,10 +1,10 @@
 """It learns: on nowall, SAC reaches its goals far better than a uniform random policy, and better than a
 policy that ignores the goal and drives to the arena's centre.
 
-One run, in autotune mode at a xi whose counts (N_e = N_theta ~520 -> ~280) bracket the fixed mode's 300: the
-two modes train the same SAC, VAE and relabelling and differ only in where the counts come from, which
-tests/test_trainer.py and tests/test_harness.py check exactly for both, so a second run in fixed mode (~90
-CPU-s) would guard nothing more.
+One run, in autotune mode at a xi whose counts (N_e = N_theta 526 -> 318 at seed 0) bracket the fixed
+mode's 300: the two modes train the same SAC, VAE and relabelling and differ only in where the counts come
+from, which tests/test_trainer.py and tests/test_harness.py check exactly for both, so a second run in fixed
+mode (~107 CPU-s) would guard nothing more.
 
 The run is quick's SAC and counts for 12 of its 15 epochs, with a lighter VAE (`LIGHT_VAE`): this guards
 the learning, not L's faithfulness to the paper. At quick's own VAE (4,300 pretraining steps, 100 fine-tuning
@@ -26,7 +26,7 @@ pytestmark = pytest.mark.slow
 LIGHT_VAE = dict(vae_pretrain_epochs=25, vae_batches=30)
 """1,055 pretraining steps on quick's 3,000 goal images, 30 fine-tuning batches an epoch"""
 XI = 2.0
-"""at the light VAE's L (~2,400 after pretraining, falling to ~1,400) N_e = xi * L * s runs ~520 -> ~280, inside
+"""at the light VAE's L (~2,600 after epoch 0, falling to ~1,500) N_e = xi * L * s runs 526 -> 318, inside
 the clips, near the fixed mode's 300; the paper's 0.608 gives too few updates to learn in 15 epochs"""
 EVAL_EPISODES = 20
 """eval episodes an epoch (quick: 5): the last 3 epochs' mean is then over 60 goals, so one seed tells learning
