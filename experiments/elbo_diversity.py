@@ -76,7 +76,6 @@ SETTINGS = (Setting(5.0, 4), Setting(1.0, 4), Setting(1.0, 2))
 """the paper's (beta, z) combinations"""
 
 
-
 @dataclass(frozen=True)
 class E1Profile:
     """Sizes and counts of E1 at one of the project's profiles."""

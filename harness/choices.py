@@ -25,6 +25,7 @@ def cost_value(name: str, cost: dict, profile: str) -> float:
         return (cost["grad_updates"] + cost["env_steps"]) / count_scale(profile)
     return float(cost["cpu_s"])
 
+
 Pruner = Literal["none", "median", "hyperband"]
 PRUNERS: tuple[str, ...] = get_args(Pruner)
 """none (the default: every trial runs all its epochs, as the paper compares methods at equal budgets), or
