@@ -206,9 +206,10 @@ def _scaled_counts(scale: float) -> dict:
 # pretraining on every env, and through the paper runs' measured epochs but multiwall's last two (2.02 and 2.06
 # at 10% and 12% of the run): pretraining on 3,000 goal images for 100 passes is 4,300 steps, 61% of the paper's
 # 7,031 (1,000 images for 25 passes left L 2-7x the paper's, and the clips decided the rule). 200 fine-tuning
-# batches an epoch would bring multiwall to 1.77-1.87 there, for 20 CPU-s an epoch against 11 (seed 0, cached VAE). A search's trials
-# share one pretraining (StudyPlan.vae_seed), so its cost hardly counts there. At that size the point still
-# learns to reach its goals on nowall (tests/test_learning.py).
+# batches an epoch would bring those two to 1.84 and 1.87, for 20 CPU-s an epoch against 11 (seed 0, cached
+# VAE): a trial over twice the old profile's cost. A search's trials share one pretraining (StudyPlan.vae_seed),
+# so its cost hardly counts there. At that size the point still learns to reach its goals on nowall
+# (tests/test_learning.py).
 # `smoke` is a few seconds, for tests: its counts are the smallest that exercise every path, so only
 # N_e's default follows its count_scale exactly.
 PROFILES: dict[str, dict] = {
