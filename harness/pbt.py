@@ -5,7 +5,8 @@ over fixed counts and TPE over xi, on Ray Tune's PopulationBasedTraining (the op
 Budget: `population` members, each trained for a TPE trial's epochs, so P x epochs member-epochs; the
 default P is the TPE study's trial budget (40 x 15 epochs at quick), the same number of epochs trained
 as one TPE study, and each member's final model has had as many epochs as any trial's. (Exploit copies a
-model, not training: a member's lineage is always `epochs` long.)
+model, not training: a member's lineage is always `epochs` long.) Every member starts from the same
+pretrained VAE (the plan's vae_seed, through the storage's pretrain cache), as a TPE search's trials do.
 
 Every `interval` epochs a member in the bottom quantile takes a top-quantile member's checkpoint (exploit)
 and its counts times 0.8 or 1.2, or (with probability 1/4) counts drawn afresh, within the TPE study's
@@ -38,6 +39,7 @@ from harness.plan import PLAN_ATTR, StudyPlan, Tally, study_name
 from harness.storage import StorageTarget, load_study
 from rig.checkpoint import TrainerState, load
 from rig.config import make_config
+from rig.pretrain_cache import PretrainCache
 from rig.trainer import epochs_of, train
 
 SETTINGS_ATTR = "pbt"
@@ -97,7 +99,8 @@ def run_pbt(target: StorageTarget, definition: StudyDefinition, profile: str, se
                                         hyperparam_mutations=domains, quantile_fraction=settings.quantile,
                                         resample_probability=settings.resample, custom_explore_fn=clipped)
     folder = target.artifacts / "pbt" / name
-    trainable = tune.with_resources(tune.with_parameters(_member, plan=plan, settings=settings), {"cpu": 1})
+    trainable = tune.with_resources(tune.with_parameters(_member, plan=plan, settings=settings,
+                                                         cache=target.pretrain_cache()), {"cpu": 1})
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # Ray reports usage to its makers unless told not to
     os.environ["RAY_CHDIR_TO_TRIAL_DIR"] = "1"  # each member in a working folder of its own (_member)
     # A small object store: only configs and metrics travel through it (checkpoints go through files).
@@ -154,9 +157,10 @@ def _prepare(target: StorageTarget, name: str, plan: StudyPlan, settings: PbtSet
     return study
 
 
-def _member(params: dict, plan: StudyPlan, settings: PbtSettings) -> None:
+def _member(params: dict, plan: StudyPlan, settings: PbtSettings, cache: PretrainCache) -> None:
     """One member in a Ray worker: from the checkpoint Ray hands it (its own after a pause, a better
-    member's after exploit) or from the start, with its current counts, reporting after every epoch."""
+    member's after exploit) or from the start, with its current counts, reporting after every epoch. Every
+    member starts from the one VAE the plan's vae_seed pretrains, kept in `cache`, as a TPE search's trials do."""
     from ray import tune
 
     resume: TrainerState | None = None
@@ -167,7 +171,7 @@ def _member(params: dict, plan: StudyPlan, settings: PbtSettings) -> None:
     # A lineage keeps the seed of its first member: the seed only seeds the start; the state has the streams.
     seed = resume.config["seed"] if resume is not None else plan.seed + params["member"]
     config = make_config(plan.profile, env=plan.env, mode="fixed", seed=seed, epochs=plan.epochs,
-                         threads=settings.threads,
+                         threads=settings.threads, vae_seed=plan.vae_seed,
                          **scaled_counts(Counts(params["N_e"], params["N_b"], params["N_theta"]), plan.profile))
     # Ray's working folder of this trial (the process's cwd): the trainer rewrites its state there every
     # epoch, so it must not be the trial folder, which Ray copies to its storage now and then.
@@ -184,7 +188,7 @@ def _member(params: dict, plan: StudyPlan, settings: PbtSettings) -> None:
             shutil.copy2(work / STATE, Path(folder) / STATE)
             tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(folder))
 
-    train(config, report, checkpoint=work / STATE, resume=resume)
+    train(config, report, cache, checkpoint=work / STATE, resume=resume)
 
 
 def _record(study: optuna.Study, target: StorageTarget, plan: StudyPlan, state: TrainerState, params: dict,

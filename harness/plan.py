@@ -61,9 +61,10 @@ class StudyPlan:
     """what the trials minimise (harness.choices.OBJECTIVES), the image distance first; more than one:
     a multi-objective study, whose best trials are a Pareto front"""
     vae_seed: int | None = None
-    """tpe: every trial's VAE pretrains with this seed, one pretraining for the whole search (common random
-    numbers: trials differ by their parameters and run seed, not by their VAE); None: each run's own seed
-    (confirmation runs, which pretrain per seed, and every plan stored before the field existed)"""
+    """tpe and pbt: every trial's (member's) VAE pretrains with this seed, one pretraining for the whole
+    search (common random numbers: trials differ by their parameters and run seed, not by their VAE); None:
+    each run's own seed (confirmation runs, which pretrain per seed, and every plan stored before the field
+    existed)"""
     bf16: bool = False
     """every trial runs the SAC's and the VAE's hidden layers in bfloat16 (rig.precision), so every worker's
     device must compute it natively; False (float32) in every plan stored before the field existed"""
@@ -79,7 +80,7 @@ class StudyPlan:
                    epochs=scaled_epochs(definition, profile), objective_epochs=definition.objective_epochs,
                    n_e=definition.n_e, n_b=definition.n_b, n_theta=definition.n_theta, xi=definition.xi,
                    heartbeat_s=heartbeat_s, objectives=objectives, bf16=bf16, pruner=pruner,
-                   vae_seed=definition.seed if kind == "tpe" else None)
+                   vae_seed=definition.seed if kind in ("tpe", "pbt") else None)
 
     def optuna_pruner(self) -> optuna.pruners.BasePruner:
         """The pruner of the plan, on each epoch's eval image distance (step: the epoch, from 0).

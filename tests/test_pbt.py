@@ -10,6 +10,7 @@ from optuna.trial import TrialState
 from studyrun import cli, sqlite_url, study_of
 
 from harness.definition import PBT_METHOD, Counts, scaled_counts
+from studies import load
 
 NAME = "nowall-pbt-smoke"
 
@@ -36,6 +37,9 @@ def test_a_population_is_trained_and_each_members_lineage_recorded(tmp_path):
         assert t.user_attrs["cost"]["env_steps"] == sum(series["n_e"])
         assert t.value == pytest.approx(sum(series["image_distance"]) / 3)  # the TPE trials' objective
     assert not (tmp_path / "pbt.db-artifacts" / "pbt" / NAME).exists()  # Ray's checkpoints are gone
+    # One pretraining for the whole population (common random numbers, as in a TPE search)
+    assert len(list((tmp_path / "pbt.db-artifacts" / "pretrained").glob("*.pt"))) == 1
+    assert {t.user_attrs["config"]["vae_seed"] for t in trials} == {load("nowall").seed}
     again = cli(*args, timeout=300)
     assert again.returncode == 0 and "already holds its population" in again.stdout
     assert len(study_of(sqlite_url(db), NAME).get_trials()) == 3
