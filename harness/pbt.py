@@ -159,8 +159,8 @@ def _prepare(target: StorageTarget, name: str, plan: StudyPlan, settings: PbtSet
 
 def _member(params: dict, plan: StudyPlan, settings: PbtSettings, cache: PretrainCache) -> None:
     """One member in a Ray worker: from the checkpoint Ray hands it (its own after a pause, a better
-    member's after exploit) or from the start, with its current counts, reporting after every epoch. Every
-    member starts from the one VAE the plan's vae_seed pretrains, kept in `cache`, as a TPE search's trials do."""
+    member's after exploit) or from the start, with its current counts, reporting after every epoch; `cache`
+    holds the one VAE the plan's vae_seed pretrains."""
     from ray import tune
 
     resume: TrainerState | None = None
