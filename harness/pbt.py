@@ -27,13 +27,16 @@ import math
 import os
 import random
 import shutil
+import sys
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import optuna
 
 from harness.definition import PBT_METHOD, Counts, StudyDefinition, scaled_counts
+from harness.launch import clock
 from harness.objective import Recorder, objective
 from harness.plan import PLAN_ATTR, StudyPlan, Tally, study_name
 from harness.storage import StorageTarget, load_study
@@ -117,6 +120,7 @@ def run_pbt(target: StorageTarget, definition: StudyDefinition, profile: str, se
                 tune_config=tune.TuneConfig(scheduler=scheduler, metric="objective", mode="min", reuse_actors=True,
                                             search_alg=BasicVariantGenerator(random_state=plan.seed)),
                 run_config=tune.RunConfig(name=name, storage_path=str(folder.parent), verbose=0,
+                                          callbacks=[_progress(name, settings.population, plan.epochs)],
                                           checkpoint_config=tune.CheckpointConfig(num_to_keep=KEEP)))
         results = tuner.fit()
     finally:
@@ -134,6 +138,34 @@ def run_pbt(target: StorageTarget, definition: StudyDefinition, profile: str, se
     shutil.rmtree(folder, ignore_errors=True)  # the members' checkpoints; their lineages are in the study now
     print(f"{name}: {settings.population} members recorded", flush=True)
     return 0
+
+
+def _progress(name: str, population: int, epochs: int) -> "ray.tune.Callback":
+    """Ray Tune's callback of the run's progress: a line on stderr each time the population has trained another
+    epoch per member on average (15 lines at quick), with the epochs done of all, the best objective among the
+    members' latest and an ETA, as a study's lines give (Ray's own are off: verbose 0)."""
+    from ray import tune
+
+    total = population * epochs
+
+    class Progress(tune.Callback):
+        def setup(self, **info) -> None:
+            self.start, self.first, self.shown = time.monotonic(), None, None
+
+        def on_trial_result(self, iteration, trials, trial, result, **info) -> None:
+            # Ray updates a trial's last_result after its callbacks; a restored run's trials keep theirs.
+            latest = [result if t is trial else t.last_result for t in trials]
+            done = sum(r.get("epochs_done", 0) for r in latest)
+            self.first = done - 1 if self.first is None else self.first
+            if done // population == self.shown and done < total:
+                return
+            self.shown = done // population
+            best = min(r["objective"] for r in latest if "objective" in r)
+            eta = (time.monotonic() - self.start) / (done - self.first) * (total - done)
+            print(f"{name}: {done}/{total} member-epochs, best now {best:.4g}, ETA {clock(eta)}", file=sys.stderr,
+                  flush=True)
+
+    return Progress()
 
 
 def _prepare(target: StorageTarget, name: str, plan: StudyPlan, settings: PbtSettings) -> optuna.Study:

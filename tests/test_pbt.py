@@ -21,6 +21,8 @@ def test_a_population_is_trained_and_each_members_lineage_recorded(tmp_path):
     args = (*common, "--interval", 1)
     result = cli(*args, timeout=900)
     assert result.returncode == 0, (result.stdout + result.stderr)[-3000:]
+    lines = [line for line in result.stderr.splitlines() if "member-epochs" in line]
+    assert lines and lines[-1].startswith(f"{NAME}: 9/9 member-epochs, best now "), result.stderr[-3000:]
     study = study_of(sqlite_url(db), NAME)
     assert study.user_attrs["plan"]["kind"] == "pbt" and study.user_attrs["plan"]["budget"] == 3
     trials = study.get_trials()
