@@ -140,7 +140,9 @@ def totals_markdown(table: TotalsTable) -> str:
     units = f"{table.source.profile}'s units"
     lines = [f"Mean ± std over each method's confirmation runs of the totals the harness recorded per run, in the "
              f"profile's units ({table.source.profile}: the paper's counts × {count_scale(table.source.profile):.3g}). "
-             f"N_b is the buffer's capacity, the paper's 'stored transitions'; peak and mean buffer are its occupancy.",
+             f"N_b is the buffer's capacity, the paper's 'stored transitions'; peak and mean buffer are its occupancy. "
+             f"CPU s compares methods only roughly: a seed's VAE pretraining is paid by the first of its runs to reach "
+             f"it (the others load it from the cache), and a run resumed from a checkpoint counts its last attempt only.",
              "",
              _provenance(table.source, [f"{env} — " + "; ".join(f"{label(r.method)} ({r.runs})" for r in table.rows
                                                                if r.env == env)
