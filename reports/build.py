@@ -140,7 +140,10 @@ def totals_markdown(table: TotalsTable) -> str:
     units = f"{table.source.profile}'s units"
     lines = [f"Mean ± std over each method's confirmation runs of the totals the harness recorded per run, in the "
              f"profile's units ({table.source.profile}: the paper's counts × {count_scale(table.source.profile):.3g}). "
-             f"N_b is the buffer's capacity, the paper's 'stored transitions'; peak and mean buffer are its occupancy. "
+             f"N_b is the buffer's capacity, the paper's 'stored transitions'; peak and mean buffer are its occupancy, "
+             f"and 'N_b binding' the share of epochs that ended with fewer transitions in it than the run had "
+             f"collected: where it is 0%, N_b changed nothing stored, nor the memory, which follows the buffer's "
+             f"contents. "
              f"CPU s compares methods only roughly: a seed's VAE pretraining is paid by the first of its runs to reach "
              f"it (the others load it from the cache), and a run resumed from a checkpoint counts its last attempt only.",
              "",
@@ -148,11 +151,12 @@ def totals_markdown(table: TotalsTable) -> str:
                                                                if r.env == env)
                                         for env in dict.fromkeys(r.env for r in table.rows)]), "",
              f"| env | method | runs | env steps ({units}) | gradient updates ({units}) | N_b (transitions, mean over "
-             f"epochs, {units}) | peak buffer (transitions) | mean buffer (transitions) | CPU s | objective (image "
-             f"distance ‖x_T − x_g‖₂, lower is better) |",
-             "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+             f"epochs, {units}) | peak buffer (transitions) | mean buffer (transitions) | N_b binding (epochs) | CPU s | "
+             f"objective (image distance ‖x_T − x_g‖₂, lower is better) |",
+             "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     lines += [f"| {r.env} | {label(r.method)} | {r.runs} | {_stat(r.env_steps)} | {_stat(r.grad_updates)} | "
-              f"{_stat(r.capacity)} | {_stat(r.peak_buffer)} | {_stat(r.mean_buffer)} | {_stat(r.cpu_s, 1)} | "
+              f"{_stat(r.capacity)} | {_stat(r.peak_buffer)} | {_stat(r.mean_buffer)} | {r.binding.mean:.0%} | "
+              f"{_stat(r.cpu_s, 1)} | "
               f"{_stat(r.objective, 3)} |" for r in table.rows]
     claims = []
     for env in dict.fromkeys(r.env for r in table.rows):

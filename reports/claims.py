@@ -348,7 +348,8 @@ def _c4(found: dict, missing: str, scale: float, shares: dict[str, float]) -> Cl
              "counts (Sec. V-B).")
     rule = ("per env and quantity, on the seeds both ran: best ξ's total minus best fixed's, a one-sided paired t test "
             "of < 0 (✓) and of > 0 (✗; equal totals without spread too), Holm over the cases; 'stored transitions' is "
-            "N_b, the buffer's capacity (its occupancy follows from the env steps)")
+            "N_b, the buffer's capacity (its occupancy follows from the env steps), flagged where neither method's "
+            "N_b ever dropped a transition: there it changed nothing stored, nor the memory")
     units = "paper units (the profile's counts / its count scale), totals per run, means over seeds"
     cases, found_ = _Cases(), []
     for env, methods in found.items():
@@ -360,14 +361,16 @@ def _c4(found: dict, missing: str, scale: float, shares: dict[str, float]) -> Cl
                 a, b = _paired(_by_seed(xi, ours), _by_seed(fixed, theirs))
                 ratio = ours.mean / theirs.mean
                 short = name.split(" (")[0]
+                never_binding = key == "capacity" and max(xi.binding.values + fixed.binding.values) == 0
                 parts.append((cases.add(*_one_sided(a - b, -1), f"{env}: auto-tuning used {ratio:.2f}× the {short}",
                                         f"{env}: {ratio:.2f}× the {short}, within the noise"),
-                              name, ours.mean / scale, theirs.mean / scale, ratio))
+                              name, ours.mean / scale, theirs.mean / scale, ratio,
+                              ", though neither method's N_b ever dropped a transition" if never_binding else ""))
             found_.append((env, xi, fixed, parts))
     cases.decide()
     evidence = [f"{env} (n={xi.runs}/{fixed.runs}): " + "; ".join(f"{case.mark} {name} {ours:,.0f} vs {theirs:,.0f} "
-                                                             f"({ratio:.2f}×, {case.p})"
-                                                             for case, name, ours, theirs, ratio in parts)
+                                                             f"({ratio:.2f}×, {case.p}){unfilled}"
+                                                             for case, name, ours, theirs, ratio, unfilled in parts)
                 + _bound_note(shares.get(env)) for env, xi, fixed, parts in found_]
     return cases.claim("C4", paper, rule, units, evidence, missing, _bounds(shares, [f[0] for f in found_]))
 

@@ -168,6 +168,10 @@ class TotalsRow:
     """peak replay-buffer transitions (its occupancy, which follows from the env steps)"""
     mean_buffer: Stat
     """mean replay-buffer transitions over epochs"""
+    binding: Stat
+    """per run, the share of its epochs that ended with fewer transitions in the buffer than the run had collected
+    (warm-up included): N_b had dropped some. Where it is 0, N_b changed nothing the run stored, nor its memory
+    (the buffer's storage follows its contents)"""
     cpu_s: Stat
     objective: Stat
     """the trial value: mean eval image distance over the last epochs"""
@@ -390,15 +394,17 @@ def _stat(values) -> Stat:
 
 def gather_totals(catalog: Catalog, profile: str) -> TotalsTable:
     """The totals of every confirmation method: env steps, gradient updates, buffer capacity and occupancy, CPU."""
-    found, notes = _confirm_runs(catalog, profile, ("n_b",))
+    found, notes = _confirm_runs(catalog, profile, ("n_b", "buffer_size", "env_steps"))
     rows = []
     for env, (_, runs) in found.items():
         for method, group in by_method(tuple(r for r in runs if r.cost)).items():
             cost = lambda key: _stat([r.cost[key] for r in group])  # noqa: E731
+            binding = [np.mean(np.asarray(r.series["buffer_size"])
+                               < r.attrs["config"]["warmup_steps"] + np.asarray(r.series["env_steps"])) for r in group]
             rows.append(TotalsRow(env, method, len(group), cost("env_steps"), cost("grad_updates"),
                                   _stat([np.mean(r.series["n_b"]) for r in group]),
-                                  cost("peak_buffer_transitions"), cost("mean_buffer_transitions"), cost("cpu_s"),
-                                  _stat([r.value for r in group]), tuple(r.seed for r in group)))
+                                  cost("peak_buffer_transitions"), cost("mean_buffer_transitions"), _stat(binding),
+                                  cost("cpu_s"), _stat([r.value for r in group]), tuple(r.seed for r in group)))
     if not rows:
         raise MissingData("the confirmation runs carry no cost totals")
     return TotalsTable(tuple(rows), _source(profile, _found_refs(found), notes))

@@ -163,6 +163,9 @@ def test_totals_return_the_stored_costs(dbs, catalog):
         assert row.capacity.values == tuple(np.mean(t.user_attrs["series"]["n_b"]) for t in stored[row.method])
         assert row.seeds == tuple(t.user_attrs["seed"] for t in stored[row.method])
         assert row.objective.mean == pytest.approx(np.mean([t.value for t in stored[row.method]]))
+    # one episode's buffer drops transitions from the warm-up on; limited exploration's large one never does
+    binding = {r.method: r.binding.values for r in table.rows}
+    assert set(binding["limited-buffer"]) == {1.0} and set(binding["limited-exploration"]) == {0.0}
 
 
 def test_selected_values_are_the_best_trials(dbs, catalog):

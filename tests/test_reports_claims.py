@@ -46,12 +46,16 @@ def _add(study: optuna.Study, value: float | None, attrs: dict, params: dict | N
 
 def _harness_run(study, method: str, seed: int, value: float, n_e, n_b, distance, cost: dict | None = None,
                  env=None, **attrs) -> None:
-    """A confirmation run as harness.objective records it."""
+    """A confirmation run as harness.objective records it; its buffer holds what it collected (the warm-up's
+    steps, then its env steps, spread evenly over the epochs) up to N_b."""
     mode = "autotune" if method.endswith("xi") else "fixed"
-    series = {"epoch": list(range(len(n_e))), "n_e": list(n_e), "n_b": list(n_b), "image_distance": list(distance)}
+    steps = (cost or {}).get("env_steps", 0)
+    env_steps = np.linspace(steps / len(n_e), steps, len(n_e))
+    series = {"epoch": list(range(len(n_e))), "n_e": list(n_e), "n_b": list(n_b), "image_distance": list(distance),
+              "env_steps": list(env_steps),
+              "buffer_size": list(np.minimum(CONFIG["warmup_steps"] + env_steps, n_b))}
     if env is not None:
         series["env"] = list(env)
-    steps = (cost or {}).get("env_steps", 0)
     cost = {"env_steps": steps, "grad_updates": steps, "peak_buffer_transitions": steps, "mean_buffer_transitions": steps,
             "peak_buffer_bytes": 0, "mean_buffer_bytes": 0, "wall_s": 1.0, "cpu_s": 1.0, **(cost or {})}
     _add(study, value, {"method": method, "mode": mode, "seed": seed, "config": {**CONFIG, "mode": mode},
@@ -81,8 +85,8 @@ def _static_env(storage: str, env: str, scenario: str) -> None:
     for i, seed in enumerate(SEEDS):
         tuned = [300] + [cap] * (EPOCHS - 1)  # the first epoch runs the configured defaults
         _harness_run(study, "optuna-best-xi", seed, xi[i], tuned, [steps[i] * 2] * EPOCHS, [xi[i]] * EPOCHS,
-                     {"env_steps": steps[i], "grad_updates": steps[i]}, pretrain={"neg_elbo": 1000.0 + i, "kl": 1.0,
-                                                                                   "sse": 999.0 + i})
+                     {"env_steps": steps[i], "grad_updates": steps[i]},
+                     pretrain={"neg_elbo": 1000.0 + i, "kl": 1.0, "sse": 999.0 + i})
         _harness_run(study, "optuna-best-fixed", seed, fixed[i], [100] * EPOCHS, [2000] * EPOCHS, [fixed[i]] * EPOCHS,
                      {"env_steps": 1000, "grad_updates": 1000})
         for b in LIMITED_BASELINES:
@@ -248,6 +252,14 @@ def test_verdicts_on_runs_at_a_bound_say_they_compare_the_bounds(claims):
         assert all("at a bound in 100% of its epochs" in line for line in refuted[claim].evidence)
     # the curriculum's auto-tuning at the cap: N_e unchanged at every switch, which refutes "N_e rose"
     assert refuted["C6"].bounds.startswith("On nav-curriculum") and "N_e did not rise" in refuted["C6"].reason
+
+
+def test_c4_flags_a_capacity_only_where_no_buffer_dropped_a_transition(claims):
+    # holds: auto-tuning's N_b (2 x its 500 steps) is below the 1,000 warm-up steps + 500, so it drops some;
+    # refuted: both N_b (2 x 2,000 and 2,000) hold all the 1,000 + 2,000 and 1,000 + 1,000 steps collected
+    assert "N_b ever dropped" not in claims["holds"]["C4"].evidence[0]
+    assert "✗ N_b (buffer capacity, mean over epochs) 40,000 vs 20,000 (2.00×, p < 0.001), though neither method's " \
+           "N_b ever dropped a transition" in claims["refuted"]["C4"].evidence[0]
 
 
 def test_the_regime_table_counts_the_epochs_at_a_bound_after_the_first(dbs):
