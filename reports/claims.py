@@ -369,8 +369,8 @@ def _c4(found: dict, missing: str, scale: float, shares: dict[str, float]) -> Cl
             found_.append((env, xi, fixed, parts))
     cases.decide()
     evidence = [f"{env} (n={xi.runs}/{fixed.runs}): " + "; ".join(f"{case.mark} {name} {ours:,.0f} vs {theirs:,.0f} "
-                                                             f"({ratio:.2f}×, {case.p}){unfilled}"
-                                                             for case, name, ours, theirs, ratio, unfilled in parts)
+                                                             f"({ratio:.2f}×, {case.p}){note}"
+                                                             for case, name, ours, theirs, ratio, note in parts)
                 + _bound_note(shares.get(env)) for env, xi, fixed, parts in found_]
     return cases.claim("C4", paper, rule, units, evidence, missing, _bounds(shares, [f[0] for f in found_]))
 

@@ -393,7 +393,8 @@ def _stat(values) -> Stat:
 
 
 def gather_totals(catalog: Catalog, profile: str) -> TotalsTable:
-    """The totals of every confirmation method: env steps, gradient updates, buffer capacity and occupancy, CPU."""
+    """The totals of every confirmation method: env steps, gradient updates, buffer capacity, occupancy and whether
+    the capacity bound, CPU."""
     found, notes = _confirm_runs(catalog, profile, ("n_b", "buffer_size", "env_steps"))
     rows = []
     for env, (_, runs) in found.items():
