@@ -317,6 +317,8 @@ def _study(args) -> None:
         devices, target = _devices_and_storage(args, must_exist=False)
         if "autotune" in modes and not args.force:  # before any study is created: a refusal stores nothing
             plan = StudyPlan.create(definition, "tpe", "autotune", args.profile, 1, args.heartbeat, objectives, args.bf16)
+            print(f"{args.env} at {args.profile}: pretraining the VAE that the search over xi shares, to check its xi "
+                  f"range (minutes, unless cached; its trials then find it in the cache)", file=sys.stderr, flush=True)
             print(check_xi_range(target, plan, args.threads or default_threads(args.workers), devices[0].device),
                   file=sys.stderr)
         names = prepare_tpe(target, definition, modes, args.profile, args.trials or definition.trials, args.heartbeat,

@@ -67,5 +67,7 @@ def test_a_study_over_xi_says_what_the_rule_makes_of_its_pretrained_l(tmp_path):
                             capture_output=True, text=True)
     assert result.returncode == 0, result.stderr[-2000:]
     assert "nowall at smoke: L = " in result.stderr and "after pretraining, so N_e sits at a bound" in result.stderr
+    # said before the silent minutes of pretraining, not after them
+    assert 0 <= result.stderr.find("pretraining the VAE that the search over xi shares") < result.stderr.find("L = ")
     # the search's one pretraining, which its trial found in the cache
     assert len(list((tmp_path / "s.db-artifacts" / "pretrained").glob("*.pt"))) == 1
