@@ -6,7 +6,8 @@ short window still measures where training ended rather than how fast it got the
 study (its plan's `objectives`, see harness.choices.OBJECTIVES) also minimises what the run cost.
 
 Each trial records (user attributes): method, mode, seed, config (the resolved TrainConfig),
-elbo_convention (the units of its -ELBO), worker (host:pid), pretrain (the ElboTerms of its pretrained
+elbo_convention (the units of its -ELBO), worker (host:pid), cpu (rig.device.cpu_name: where its costs were
+measured, which differ by 2.4x between CPUs of one name), pretrain (the ElboTerms of its pretrained
 VAE: L after pretraining, what the rule sees first), series (a list per epochs.csv column, one
 entry per epoch), cost (totals), and after an exception its error (the worker records it, whatever
 raised); as intermediate values (single-objective studies) the image distance of every epoch; as an
@@ -37,6 +38,7 @@ from harness.definition import TPE_METHODS, Counts, scaled_counts
 from harness.plan import StudyPlan
 from rig.checkpoint import TrainerState
 from rig.config import TrainConfig, make_config
+from rig.device import cpu_name
 from rig.pretrain_cache import PretrainCache
 from rig.trainer import EpochStats, epochs_of, train
 
@@ -76,6 +78,7 @@ def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifac
     trial.set_user_attr("config", dataclasses.asdict(config))
     trial.set_user_attr("elbo_convention", config.elbo_convention)  # the units of every L the trial records
     trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
+    trial.set_user_attr("cpu", cpu_name())
     trial.set_user_attr("resumed_from_epoch", resume.epochs_done if resume else 0)
     recorder = Recorder(trial, intermediate=len(plan.objectives) == 1)
     wall, cpu = time.perf_counter(), time.process_time()

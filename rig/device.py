@@ -73,14 +73,21 @@ def describe(config: TrainConfig) -> str:
 
 
 def cpu_name() -> str:
-    """The CPU's model name and its widest vector extension (Mesa's llvmpipe and OpenBLAS use it)."""
+    """The CPU's model name, family and model, and its widest vector extension (Mesa's llvmpipe and OpenBLAS
+    use it). The family and model tell apart what virtual machines name alike: two machines, each "AMD EPYC"
+    with AVX2, ran the same quick trial in 109 and 262 CPU-s (the slower one family 23 model 1, a Zen 1)."""
     try:
         with open("/proc/cpuinfo") as info:
             lines = info.read().splitlines()
     except OSError:
         return platform.processor() or "unknown CPU"
-    model = next((line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")), "unknown CPU")
-    flags = next((line.split(":", 1)[1].split() for line in lines if line.startswith("flags")), [])
+
+    def field(name: str) -> str | None:
+        return next((line.split(":", 1)[1].strip() for line in lines if line.split(":", 1)[0].strip() == name), None)
+
+    flags = (field("flags") or "").split()
     simd = next((name for flag, name in (("avx512f", "AVX-512"), ("avx2", "AVX2"), ("avx", "AVX")) if flag in flags),
                 "no AVX")
-    return f"{model} ({simd})"
+    family, model = field("cpu family"), field("model")
+    where = f"family {family} model {model}, " if family and model else ""
+    return f"{field('model name') or 'unknown CPU'} ({where}{simd})"

@@ -33,11 +33,14 @@ from harness.launch import clock
 from harness.plan import StudyPlan, Tally, study_name
 from harness.storage import resolve
 from rig.config import PROFILES, make_config
+from rig.device import cpu_name
 
 E2_ENVS = ("nowall", "multiwall", "push", "multipush")
 """the static envs of E2 (push also gives E3's coverage)"""
 E4_CURRICULA = ("nav-curriculum", "robot-curriculum")
 RESULTS_DIR = Path("results")
+UNRECORDED = "unrecorded"
+"""the CPU of a trial stored before trials recorded theirs"""
 
 
 @dataclass(frozen=True)
@@ -138,6 +141,8 @@ class Progress:
     """done trials (COMPLETE; in a confirmation also those that failed with an error, which are not rerun)"""
     cpu_s: tuple[float, ...]
     """CPU seconds of each of its COMPLETE trials (a RIG trial's cost, an E1 run's wall_s)"""
+    cpus: frozenset[str] = frozenset()
+    """the CPUs those were measured on (their cpu user attribute; UNRECORDED where a trial lacks it)"""
 
 
 def progress(step: Step, profile: str) -> Progress:
@@ -146,7 +151,7 @@ def progress(step: Step, profile: str) -> Progress:
     storage = resolve(None, str(step.db), None, None, must_exist=True).open()
     names = step.studies or tuple(s.study_name for s in optuna.get_all_study_summaries(storage, include_best_trial=False)
                                   if s.study_name.endswith(f"-{profile}"))
-    done, cpu_s = 0, []
+    done, cpu_s, cpus = 0, [], set()
     for name in names:
         if name not in optuna.get_all_study_names(storage):
             continue
@@ -154,8 +159,10 @@ def progress(step: Step, profile: str) -> Progress:
         trials = study.get_trials(deepcopy=False)
         tally = Tally.of(trials)
         done += tally.done(StudyPlan.from_study(study)) if step.studies else tally.complete
-        cpu_s += [_cpu_s(t) for t in trials if t.state == TrialState.COMPLETE and _cpu_s(t) is not None]
-    return Progress(min(done, step.trials), tuple(cpu_s))
+        costed = [t for t in trials if t.state == TrialState.COMPLETE and _cpu_s(t) is not None]
+        cpu_s += [_cpu_s(t) for t in costed]
+        cpus |= {t.user_attrs.get("cpu", UNRECORDED) for t in costed}
+    return Progress(min(done, step.trials), tuple(cpu_s), frozenset(cpus))
 
 
 def _cpu_s(trial: optuna.trial.FrozenTrial) -> float | None:
@@ -167,7 +174,8 @@ def status_line(index: int, steps: tuple[Step, ...], states: list[Progress], pro
     """`[reproduce i/n] <step>: its trials; the plan's trials and ETA`, from each step's progress (`states`:
     read once for all the lines it serves, as reading a step's DB takes a second). The ETA: each step's
     trials left times the CPU seconds of one (the mean of its stored trials, else the profile's measured
-    cost), over the cores that the workers use."""
+    cost), over the cores that the workers use; it says so where those were measured on other CPUs, whose
+    speeds differ (rig.device.cpu_name)."""
     total, done = sum(s.trials for s in steps), sum(p.done for p in states)
     left = [(s.trials - p.done, statistics.mean(p.cpu_s) if p.cpu_s else s.trial_cpu_s) for s, p in zip(steps, states)]
     cores = min(workers, len(os.sched_getaffinity(0)))
@@ -175,6 +183,8 @@ def status_line(index: int, steps: tuple[Step, ...], states: list[Progress], pro
         eta = f"unknown (no measured cost of a {profile} trial)"
     else:
         eta = clock(sum(trials * cpu_s for trials, cpu_s in left if trials) / cores)
+        if set().union(*(p.cpus for p in states)) - {cpu_name()}:
+            eta += f", from costs measured on other or unrecorded CPUs (this one: {cpu_name()})"
     step, state = steps[index], states[index]
     own = f"{state.done}/{step.trials} trials stored" if step.trials else "always rerun"
     return f"[reproduce {index + 1}/{len(steps)}] {step.name} ({own}); plan {done}/{total} trials, ETA {eta}"

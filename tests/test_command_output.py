@@ -13,6 +13,7 @@ from harness.launch import clock, shown_params
 from harness.prepare import prepare_tpe
 from harness.storage import latest_db, local_dbs, resolve
 from rig.config import describe, make_config
+from rig.device import cpu_name
 from rig_autotune import reproduce
 from rig_autotune.cli import main as cli_main
 
@@ -87,3 +88,13 @@ def test_a_dry_run_of_a_fresh_folder_gives_an_eta_from_the_profiles_measured_cos
     paper = reproduce.plan("paper", tmp_path, workers=4)
     states = [reproduce.progress(s, "paper") for s in paper]
     assert reproduce.status_line(0, paper, states, "paper", 4).endswith("ETA unknown (no measured cost of a paper trial)")
+
+
+def test_the_eta_says_when_its_costs_were_measured_on_another_cpu(tmp_path):
+    steps = reproduce.plan("quick", tmp_path, workers=4)
+    here = [reproduce.Progress(0, (100.0,), frozenset({cpu_name()}))] * len(steps)
+    assert "measured on other" not in reproduce.status_line(0, steps, here, "quick", workers=4)
+    for other in ("Some Other CPU (AVX2)", reproduce.UNRECORDED):
+        states = here[:-1] + [reproduce.Progress(0, (100.0,), frozenset({cpu_name(), other}))]
+        line = reproduce.status_line(0, steps, states, "quick", workers=4)
+        assert line.endswith(f", from costs measured on other or unrecorded CPUs (this one: {cpu_name()})"), line

@@ -28,6 +28,7 @@ from harness.prepare import prepare_tpe
 from harness.storage import resolve
 from rig import precision
 from rig.config import TrainConfig, make_config
+from rig.device import cpu_name
 from rig_autotune.cli import main as cli_main
 from reports.catalog import load_trajectories, open_catalog
 from rig.trainer import NonFiniteLossError
@@ -77,6 +78,7 @@ def test_every_trial_records_its_epochs_costs_and_trajectories(smoke):
             assert attrs["seed"] == config["seed"] == t.number
             seeds.add(attrs["seed"])
             assert config["threads"] == 1  # 4 workers on 2 cores
+            assert attrs["cpu"] == cpu_name()  # where its costs were measured
             assert config["profile"] == "smoke" and config["env"] == "nowall"
             assert all(len(series[key]) == SMOKE.epochs for key in SERIES)
             assert series["epoch"] == list(range(SMOKE.epochs))
