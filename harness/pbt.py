@@ -42,6 +42,7 @@ from harness.plan import PLAN_ATTR, StudyPlan, Tally, study_name
 from harness.storage import StorageTarget, load_study
 from rig.checkpoint import TrainerState, load
 from rig.config import make_config
+from rig.device import cpu_name
 from rig.pretrain_cache import PretrainCache
 from rig.trainer import epochs_of, train
 
@@ -235,6 +236,7 @@ def _record(study: optuna.Study, target: StorageTarget, plan: StudyPlan, state: 
     trial.set_user_attr("config", state.config)
     trial.set_user_attr("elbo_convention", state.config["elbo_convention"])
     trial.set_user_attr("member", member)
+    trial.set_user_attr("cpu", cpu_name())  # Ray's members ran on this machine
     recorder = Recorder(trial, intermediate=True)
     epochs = epochs_of(state)
     for stats in epochs:

@@ -10,6 +10,7 @@ from optuna.trial import TrialState
 from studyrun import cli, sqlite_url, study_of
 
 from harness.definition import PBT_METHOD, Counts, scaled_counts
+from rig.device import cpu_name
 from studies import load
 
 NAME = "nowall-pbt-smoke"
@@ -31,6 +32,7 @@ def test_a_population_is_trained_and_each_members_lineage_recorded(tmp_path):
     for t in trials:
         series = t.user_attrs["series"]
         assert t.user_attrs["method"] == PBT_METHOD and series["epoch"] == [0, 1, 2]  # a whole run each
+        assert t.user_attrs["cpu"] == cpu_name()
         assert sorted(t.intermediate_values) == [0, 1, 2] and "trajectories_artifact" in t.user_attrs
         # The last epoch ran with the counts the member ended with (its params, in the paper's units).
         scaled = scaled_counts(Counts(t.params["N_e"], t.params["N_b"], t.params["N_theta"]), "smoke")
