@@ -51,6 +51,7 @@ from harness.storage import default_db, resolve
 from rig.config import PROFILES as TRAIN_PROFILES
 from rig.config import make_config
 from rig.conventions import IMAGE_SHAPE
+from rig.device import cpu_name
 from rig.vae import ConvVAE, ElboTerms, VAETrainer
 
 DEFAULT_DB = default_db("elbo-diversity")
@@ -308,7 +309,7 @@ def _add(study: optuna.Study, params: dict, distributions: dict, seed: int, seri
     study.add_trial(optuna.trial.create_trial(
         params=params, distributions=distributions, value=value,
         intermediate_values=dict(enumerate(series["neg_elbo"])),
-        user_attrs={"seed": seed, "series": series, "wall_s": wall_s}))
+        user_attrs={"seed": seed, "series": series, "wall_s": wall_s, "cpu": cpu_name()}))
 
 
 def _timed(threads: int, run: Callable, *args):

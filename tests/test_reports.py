@@ -37,6 +37,7 @@ from reports.draw import draw_bands, draw_coverage, draw_history, draw_importanc
 from reports.style import label
 from rig import checkpoint as checkpoints
 from rig.config import make_config
+from rig.device import cpu_name
 from rig.trainer import train
 from studies import load
 
@@ -557,6 +558,7 @@ def test_e1_more_classes_give_a_higher_neg_elbo(dbs):
         series = t.user_attrs["series"]
         classes, neg_elbo = np.array(series["classes"]), np.array(series["neg_elbo"])
         assert list(classes) == [len(s) for s in e1.class_stages()]  # one epoch per stage at smoke
+        assert t.user_attrs["cpu"] == cpu_name()  # where its wall_s was measured (the reproduce ETA reads both)
         two, ten = neg_elbo[classes == 2].mean(), neg_elbo[classes == 10].mean()
         assert ten > 1.5 * two, (t.params, two, ten)
         assert t.value == pytest.approx(np.corrcoef(classes, neg_elbo)[0, 1]) and t.value > 0.5
