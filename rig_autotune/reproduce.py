@@ -183,8 +183,9 @@ def status_line(index: int, steps: tuple[Step, ...], states: list[Progress], pro
         eta = f"unknown (no measured cost of a {profile} trial)"
     else:
         eta = clock(sum(trials * cpu_s for trials, cpu_s in left if trials) / cores)
-        if set().union(*(p.cpus for p in states)) - {cpu_name()}:
-            eta += f", from costs measured on other or unrecorded CPUs (this one: {cpu_name()})"
+        used = set().union(*(p.cpus for s, p in zip(steps, states) if s.trials > p.done and p.cpu_s))
+        if used - {here := cpu_name()}:  # only the costs this ETA multiplies: a finished step's are not
+            eta += f", from costs measured on other or unrecorded CPUs (this one: {here})"
     step, state = steps[index], states[index]
     own = f"{state.done}/{step.trials} trials stored" if step.trials else "always rerun"
     return f"[reproduce {index + 1}/{len(steps)}] {step.name} ({own}); plan {done}/{total} trials, ETA {eta}"

@@ -95,6 +95,9 @@ def test_the_eta_says_when_its_costs_were_measured_on_another_cpu(tmp_path):
     here = [reproduce.Progress(0, (100.0,), frozenset({cpu_name()}))] * len(steps)
     assert "measured on other" not in reproduce.status_line(0, steps, here, "quick", workers=4)
     for other in ("Some Other CPU (AVX2)", reproduce.UNRECORDED):
-        states = here[:-1] + [reproduce.Progress(0, (100.0,), frozenset({cpu_name(), other}))]
+        states = [reproduce.Progress(0, (100.0,), frozenset({cpu_name(), other}))] + here[1:]
         line = reproduce.status_line(0, steps, states, "quick", workers=4)
         assert line.endswith(f", from costs measured on other or unrecorded CPUs (this one: {cpu_name()})"), line
+        # a finished step's costs are not in the ETA, so neither is its CPU
+        finished = [reproduce.Progress(steps[0].trials, (100.0,), frozenset({other}))] + here[1:]
+        assert "measured on other" not in reproduce.status_line(0, steps, finished, "quick", workers=4)
