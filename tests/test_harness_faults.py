@@ -5,7 +5,6 @@ why; no worker outlives its parent; no stored trial is lost."""
 
 import os
 import signal
-import shutil
 import subprocess
 import sys
 import threading
@@ -141,8 +140,9 @@ def test_an_artifact_folder_that_stops_taking_files_ends_the_study_with_its_reas
     parent = start("study", "--env", "nowall", "--mode", "autotune", "--profile", "smoke", "--trials", 4,
                    "--workers", 2, "--heartbeat", 1, "--db", db, "--artifacts", artifacts)
     assert running_trials(db, NAME, parent, epochs=range(1, SMOKE.epochs)), "no trial was seen running"
-    # A full or read-only disk, as root too: a file where the folder was.
-    shutil.rmtree(artifacts)
+    # A full or read-only disk, as root too: a file where the folder was. Moved, not rmtree'd: the workers'
+    # checkpoint writes come and go inside it, and rmtree fails on a file renamed away under it.
+    artifacts.rename(tmp_path / "moved-away")
     artifacts.write_text("")
     output, _ = parent.communicate(timeout=300)  # before the fix: trials failed uncounted, for ever
     assert parent.returncode == 1, output[-3000:]
