@@ -82,22 +82,28 @@ def test_seeded_rollouts_identical(env_id):
     np.testing.assert_array_equal(states_a, states_b)
 
 
-# Digests of seeded rollouts (frames; rewards and infos) computed with main's code at 0a7804a, before issue 22's
-# speed-ups, which had to leave every output as it was, bit for bit (experiments were running on the envs). The
-# images, and the last bits of the arithmetic, depend on the platform: the digests hold where they were made.
-PINNED_PLATFORM = ("llvmpipe (LLVM 15.0.6, 256 bits)", "4.5 (Compatibility Profile) Mesa 22.3.6", "4.1.0", "2.4.6")
-PINNED_ROLLOUTS = {
-    "reach": ("ec6d5da710171ee2", "6dd65e8ba4dd6e3d"),
-    "push": ("89d33c6102d9f5aa", "d34e04dd7e3cb713"),
-    "multipush": ("05a59a4cb9d5b96d", "54723ef424c98dbd"),
+# Seeded rollouts as computed with main's code at 0a7804a, before issue 22's speed-ups, which had to leave every
+# output as it was (experiments were running on the envs). The images depend on the rasteriser, so their digests
+# hold where they were made; the last bits of the arithmetic depend on the CPU (the info digests first pinned here
+# held on one machine and not on a Zen 4 EPYC, with the same packages), so the infos are pinned to 1e-7 everywhere.
+PINNED_RENDERER = ("llvmpipe (LLVM 15.0.6, 256 bits)", "4.5 (Compatibility Profile) Mesa 22.3.6")
+PINNED_FRAMES = {"reach": "ec6d5da710171ee2", "push": "89d33c6102d9f5aa", "multipush": "05a59a4cb9d5b96d"}
+# Summed over the steps: reward, goal, hand and puck distances, success, position, goal position, puck positions.
+PINNED_INFO_SUMS = {
+    "reach": [-16.081567841, 16.081567841, 16.081567841, 0.0, 0.0, 5.56450238545, 57.2268421512, -0.36772061338,
+              50.158477419],
+    "push": [-27.1939175055, 27.1939175055, 14.30011693, 12.8938005755, 0.0, 5.56450339168, 49.6925835707,
+             -7.95059585626, 46.2284437532, -0.675925530501, 50.364240897],
+    "multipush": [-27.7351457681, 27.7351457681, 8.61122643603, 19.1239193321, 0.0, 5.56447767376, 49.6925520336,
+                  -1.23387215645, 45.0008214818, 6.45970208559, 53.8890411784, -3.98772471569, 48.123885124],
 }
 
 
-def _rollout_digests(env: RobotEnv) -> tuple[str, str]:
+def _rollout(env: RobotEnv) -> tuple[str, np.ndarray]:
     """Two episodes (the second reset unseeded) of actions that hit the box's walls and, biased away from the
-    robot, push pucks."""
+    robot, push pucks: the digest of their frames, and their rewards and infos summed over the steps."""
     rng = np.random.default_rng(3)
-    frames, infos = hashlib.sha256(), hashlib.sha256()
+    frames, infos = hashlib.sha256(), []
     for episode in range(2):
         obs, info = env.reset(seed=11 if episode == 0 else None)
         frames.update(obs.tobytes())
@@ -105,23 +111,22 @@ def _rollout_digests(env: RobotEnv) -> tuple[str, str]:
         for _ in range(40):
             obs, reward, _, _, info = env.step((rng.uniform(-1.2, 1.2, 3) + (0, 0.4, 0)).astype(np.float32))
             frames.update(obs.tobytes())
-            infos.update(np.array([reward, info["goal_distance"], info["hand_distance"], info["puck_distance"],
-                                   info["success"], *info["position"], *info["goal_position"],
-                                   *info["puck_positions"].ravel()], dtype=np.float64).tobytes())
-    return frames.hexdigest()[:16], infos.hexdigest()[:16]
+            infos.append([reward, info["goal_distance"], info["hand_distance"], info["puck_distance"],
+                          info["success"], *info["position"], *info["goal_position"],
+                          *info["puck_positions"].ravel()])
+    return frames.hexdigest()[:16], np.sum(infos, axis=0)
 
 
 @pytest.mark.parametrize("task", ["reach", "push", "multipush"])
 def test_outputs_as_pinned(make, task):
-    env = make(task)
-    digests = _rollout_digests(env)
+    frames, info_sums = _rollout(make(task))
+    np.testing.assert_allclose(info_sums, PINNED_INFO_SUMS[task], rtol=1e-7, atol=1e-9)
     from OpenGL import GL  # after a render: env's context is current
 
-    platform = (GL.glGetString(GL.GL_RENDERER).decode(), GL.glGetString(GL.GL_VERSION).decode(), mujoco.__version__,
-                np.__version__)
-    if platform != PINNED_PLATFORM:
-        pytest.skip(f"outputs pinned on {PINNED_PLATFORM}, this is {platform}")
-    assert digests == PINNED_ROLLOUTS[task]
+    renderer = (GL.glGetString(GL.GL_RENDERER).decode(), GL.glGetString(GL.GL_VERSION).decode())
+    if renderer != PINNED_RENDERER:
+        pytest.skip(f"frames pinned on {PINNED_RENDERER}, this is {renderer}")
+    assert frames == PINNED_FRAMES[task]
 
 
 def test_images_change_with_hand_and_puck(make):
