@@ -3,7 +3,9 @@ line per study, stops them on Ctrl-C, SIGTERM or SIGHUP; and the dashboard.
 
 Workers run in their own session, so a Ctrl-C reaches the parent only; it passes one SIGINT to each
 worker, whose running trial is then failed and requeued, and a rerun resumes from there. A parent that
-dies without a word (kill -9) leaves workers that notice it within a second and stop the same way.
+dies without a word (kill -9) leaves workers that notice it within a second and stop the same way. SIGUSR1
+drains instead: each worker finishes its running trial and takes no new one, so that a run given a fixed
+window (a batch job's time limit) ends with nothing half done.
 """
 
 from __future__ import annotations
@@ -35,6 +37,8 @@ STOP_WAIT_S = 60.0
 """how long a worker gets to requeue its trial after Ctrl-C before it is killed"""
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 """what stops a study: Ctrl-C, `timeout` or systemd, a closed terminal"""
+DRAIN_SIGNAL = signal.SIGUSR1
+"""what drains a study: the running trials finish, no new one starts (Slurm: `sbatch --signal=USR1@SECONDS`)"""
 RESPAWNS = 3
 """how often a crashed worker is started again (a worker that crashes at once must not loop for ever)"""
 
@@ -49,7 +53,8 @@ def run_workers(target: StorageTarget, names: list[str], workers: int, threads: 
                 devices: list[worker_devices.WorkerDevice] | None = None, keep_checkpoints: bool = False) -> int:
     """Runs `workers` worker processes (fewer where fewer trials are left) on the studies until all are
     done, worker i on devices[i] (default: the CPU); the exit code: 0 when every study reached its budget, 1
-    when not, 128 + the signal after Ctrl-C (130), SIGTERM or SIGHUP."""
+    when not, 128 + the signal after Ctrl-C (130), SIGTERM or SIGHUP, and after a drain (SIGUSR1) that left
+    trials to do."""
     devices = devices or worker_devices.assign("cpu", workers, [])
     storage = target.open()
     studies = {name: load_study(storage, name) for name in names}
@@ -66,11 +71,15 @@ def run_workers(target: StorageTarget, names: list[str], workers: int, threads: 
     print(f"{workers} worker{'s' if workers > 1 else ''} x {threads} thread(s) {worker_devices.describe(devices)} "
           f"on {target.shown}", file=sys.stderr)
     started = datetime.now()
-    pool = _Pool(target, names, threads, devices, keep_checkpoints)
     progress = _Progress(studies, plans, workers)
-    with _stop_signals() as received:
+    with _stop_signals() as received, _drain_signal() as drained:
+        pool = _Pool(target, names, threads, devices, keep_checkpoints)
         try:
             while not received and pool.poll(lambda: all(_tally(studies[n]).finished(p) for n, p in plans.items())):
+                if drained and not pool.draining:
+                    tqdm.write(f"draining on {DRAIN_SIGNAL.name}: the running trials finish, no new one starts",
+                               file=sys.stderr)
+                    pool.drain()
                 progress.update()
                 _sleep_unless(received, POLL_S)
         finally:
@@ -86,7 +95,12 @@ def run_workers(target: StorageTarget, names: list[str], workers: int, threads: 
     progress.close()
     finished = _summary(studies, plans)
     _report_time(studies, started, workers)
-    return 0 if finished else 1
+    if finished:
+        return 0
+    if pool.draining:
+        print(f"drained by {DRAIN_SIGNAL.name}: rerun the same command to go on", file=sys.stderr)
+        return 128 + DRAIN_SIGNAL
+    return 1
 
 
 @contextmanager
@@ -107,6 +121,20 @@ def _stop_signals() -> Iterator[list[signal.Signals]]:
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+
+
+@contextmanager
+def _drain_signal() -> Iterator[list[signal.Signals]]:
+    """DRAIN_SIGNAL, recorded when it arrives inside (its default action would end the parent). Unblocked here:
+    `make reproduce` starts its steps with it blocked, as this parent starts its workers."""
+    received: list[signal.Signals] = []
+    previous = signal.signal(DRAIN_SIGNAL, lambda signum, _frame: received.append(signal.Signals(signum)))
+    mask = signal.pthread_sigmask(signal.SIG_UNBLOCK, {DRAIN_SIGNAL})
+    try:
+        yield received
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        signal.signal(DRAIN_SIGNAL, previous)
 
 
 def _sleep_unless(received: list, seconds: float, step: float = 0.1) -> None:
@@ -134,13 +162,21 @@ class _Pool:
         self._relays: list[threading.Thread] = []
         self._respawns = [0] * len(devices)
         self._reported: set[int] = set()
+        self.draining = False
         for index in range(len(devices)):
             self._start(index)
 
     def _start(self, index: int) -> None:
         device = self._devices[index]
-        proc = subprocess.Popen(self._command + ["--device", device.device], env={**self._env, **device.environ},
-                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+        # Started with DRAIN_SIGNAL blocked, which it inherits, and unblocks once its handler is in place: one
+        # drained while importing torch would otherwise die of it.
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, {DRAIN_SIGNAL})
+        try:
+            proc = subprocess.Popen(self._command + ["--device", device.device],
+                                    env={**self._env, **device.environ}, stdout=subprocess.PIPE,
+                                    stderr=subprocess.STDOUT, text=True, start_new_session=True)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         relay = threading.Thread(target=_relay, args=(index, proc), daemon=True)
         relay.start()
         if index < len(self._procs):
@@ -157,13 +193,20 @@ class _Pool:
             self._reported.add(proc.pid)
             how = f"was killed by {signal.Signals(-proc.returncode).name}" if proc.returncode < 0 \
                 else f"exited with code {proc.returncode}"
-            again = proc.returncode != 2 and self._respawns[index] < RESPAWNS and not finished()
+            again = proc.returncode != 2 and self._respawns[index] < RESPAWNS and not self.draining and not finished()
             tqdm.write(f"worker {index} (pid {proc.pid}) {how}" + ("; starting it again" if again else ""),
                        file=sys.stderr)
             if again:
                 self._respawns[index] += 1
                 self._start(index)
         return any(proc.poll() is None for proc in self._procs)
+
+    def drain(self) -> None:
+        """DRAIN_SIGNAL to each running worker: it finishes its trial and exits; none is started again."""
+        self.draining = True
+        for proc in self._procs:
+            if proc.poll() is None:
+                proc.send_signal(DRAIN_SIGNAL)
 
     def stop(self) -> None:
         """SIGINT to each running worker, which then requeues its trial; killed after STOP_WAIT_S."""

@@ -13,7 +13,8 @@ waiting (it resumes from its checkpoint whenever it comes, so no epoch is lost b
 before the first heartbeat leaves a trial Optuna never marks stale; it is failed the same way once
 older than the grace. So the study ends with exactly its budget of COMPLETE (and PRUNED) trials, and rerunning the
 same command adds none. A worker whose parent dies (kill -9 included) stops as on Ctrl-C: its trial is
-requeued at once, and not counted among the trial's MAX_RETRIES retries, which are for dead workers.
+requeued at once, and not counted among the trial's MAX_RETRIES retries, which are for dead workers. A
+worker sent SIGUSR1 (the parent's drain) finishes its running trial and then exits, taking no new one.
 
 Checkpoints: a running trial saves its whole state after every epoch to
 `<artifacts>/checkpoints/<study>/trial-<n>.pt` (n: the number of the trial first tried), so its retry
@@ -54,6 +55,9 @@ PARENT_POLL_S = 1.0
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
 _stopping = threading.Event()
 """set by the first stop signal: whatever the trial raises after it is the stop's, not the trial's"""
+_DRAIN = signal.SIGUSR1
+_draining = threading.Event()
+"""set by _DRAIN: the worker takes no new trial"""
 _INTERRUPTED = (TrialState.FAIL, "interrupted; requeued", True)
 """(state, line, interrupted) of a trial that a stop signal cut short: FAIL, then requeued"""
 _MEANWHILE = "was failed meanwhile by another worker (its heartbeat came late); its retry runs it again"
@@ -259,7 +263,7 @@ def work(target: StorageTarget, names: list[str], threads: int, device: str = "c
          keep_checkpoints: bool = False) -> None:
     lock = target.lock()
     joined = [join(target, lock, name) for name in names]
-    while True:
+    while not _draining.is_set():
         target.check_artifacts()  # before a claim: a trial it could not save would train for nothing
         # Blocked while claiming: an interrupt between ask() and the heartbeat would leave a trial
         # that is RUNNING for ever; it arrives once unblocked, inside _run's handler.
@@ -309,6 +313,8 @@ def main(argv: list[str] | None = None) -> None:
     # that, and Python then installs no KeyboardInterrupt; the parent stops its workers with a SIGINT.
     for stop in _SIGNALS:
         signal.signal(stop, _raise_interrupt)
+    signal.signal(_DRAIN, lambda *_: _draining.set())
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {_DRAIN})  # the parent starts workers with it blocked
     if args.parent is not None:
         # Started with the signals blocked, which it inherits: the kernel hands a signal that the main
         # thread blocks to a thread that does not, and Python would then run the handler at once.

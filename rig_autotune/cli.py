@@ -154,6 +154,8 @@ def _add_storage_args(p, default: str) -> None:
 
 
 def _add_worker_args(p) -> None:
+    p.epilog = ("Ctrl-C, SIGTERM or SIGHUP stops the workers now, their trials requeued; SIGUSR1 lets them finish "
+                "their running trials first and start no other. Either way a rerun of the same command goes on.")
     p.add_argument("--workers", type=positive, default=4,
                    help="worker processes (default 4; no more than trials are left)")
     p.add_argument("--threads", type=positive,

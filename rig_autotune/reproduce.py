@@ -29,7 +29,7 @@ import studies
 from experiments import elbo_diversity
 from harness.args import OneLineParser, fail, positive
 from harness.definition import scaled_epochs
-from harness.launch import clock
+from harness.launch import DRAIN_SIGNAL, clock
 from harness.plan import StudyPlan, Tally, study_name
 from harness.storage import resolve
 from rig.config import PROFILES, make_config
@@ -79,6 +79,8 @@ class Step:
     """done trials that complete it (0: always runs, e.g. the report)"""
     trial_cpu_s: float | None = None
     """the CPU seconds of one of its trials before any is stored (TRIAL_COSTS), None where not measured"""
+    drains: bool = False
+    """its command runs workers, which a drain (SIGUSR1) lets finish their trials; other steps finish whole"""
 
 
 def plan(profile: str, out: Path, workers: int, envs: tuple[str, ...] = E2_ENVS,
@@ -110,7 +112,7 @@ def plan(profile: str, out: Path, workers: int, envs: tuple[str, ...] = E2_ENVS,
         steps.append(Step(f"E2 {env}: TPE over (N_e, N_b, N_theta) and over xi",
                           ("rig_autotune", "study", "--env", env, *run_args, "--db", str(db), *shrink), db,
                           (study_name(env, "fixed", profile), study_name(env, "autotune", profile)), 2 * budget,
-                          trial_cpu_s))
+                          trial_cpu_s, drains=True))
         steps.append(_confirm(f"E2 {env}: best fixed, best xi and the limited baselines per seed", env, db,
                               run_args, seeds, runs, profile, trial_cpu_s))
     for curriculum in curricula:
@@ -130,7 +132,7 @@ def _confirm(name: str, env: str, db: Path, run_args: tuple[str, ...], seeds: in
              profile: str, trial_cpu_s: float | None) -> Step:
     command = ("rig_autotune", "confirm", "--env", env, *run_args, "--db", str(db),
                *(("--seeds", str(seeds)) if seeds else ()))
-    return Step(name, command, db, (study_name(env, "confirm", profile),), runs, trial_cpu_s)
+    return Step(name, command, db, (study_name(env, "confirm", profile),), runs, trial_cpu_s, drains=True)
 
 
 @dataclass(frozen=True)
@@ -192,15 +194,21 @@ def status_line(index: int, steps: tuple[Step, ...], states: list[Progress], pro
 
 
 def run(steps: tuple[Step, ...], profile: str, workers: int) -> int:
-    """Runs each unfinished step in order; the first failing step's exit code, else 0."""
+    """Runs each unfinished step in order; the first failing step's exit code, else 0. After a drain (SIGUSR1),
+    no step starts: 128 + the signal."""
+    drained: list[signal.Signals] = []
     for index, step in enumerate(steps):
         states = [progress(s, profile) for s in steps]  # again before each step: the last one stored trials
         print(status_line(index, steps, states, profile, workers), file=sys.stderr, flush=True)
         if step.trials and states[index].done >= step.trials:
             continue
+        if drained:
+            print(f"reproduce: drained by {DRAIN_SIGNAL.name} before {step.name}; rerun the same command to go on",
+                  file=sys.stderr)
+            return 128 + DRAIN_SIGNAL
         step.db.parent.mkdir(parents=True, exist_ok=True)
         started = time.perf_counter()
-        code = _run_step(step.command)
+        code = _run_step(step, drained)
         if code:
             print(f"reproduce: {step.name} stopped with exit code {code}; rerun the same command to resume "
                   f"(the step alone: python -m {' '.join(step.command)})", file=sys.stderr)
@@ -210,13 +218,25 @@ def run(steps: tuple[Step, ...], profile: str, workers: int) -> int:
     return 0
 
 
-def _run_step(command: tuple[str, ...]) -> int:
+def _run_step(step: Step, drained: list[signal.Signals]) -> int:
     """The step's command, to its end. SIGTERM and SIGHUP sent to this process alone (`timeout`, `kill`) are passed
     on, so that the step stops as it would have, its trials requeued; Ctrl-C's SIGINT reaches the step from the
-    terminal itself, so this process only waits for it (a SIGINT of its own would be the step's second)."""
-    proc = subprocess.Popen([sys.executable, "-m", *command])
+    terminal itself, so this process only waits for it (a SIGINT of its own would be the step's second). SIGUSR1
+    is recorded in `drained`, and passed on to a step that drains."""
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {DRAIN_SIGNAL})  # until the step's handler is in place
+    try:
+        proc = subprocess.Popen([sys.executable, "-m", *step.command])
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+
+    def drain(signum, _frame):
+        drained.append(signal.Signals(signum))
+        if step.drains:
+            proc.send_signal(signum)
+
     previous = {sig: signal.signal(sig, lambda signum, _frame: proc.send_signal(signum))
                 for sig in (signal.SIGTERM, signal.SIGHUP)}
+    previous[DRAIN_SIGNAL] = signal.signal(DRAIN_SIGNAL, drain)
     previous[signal.SIGINT] = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         return proc.wait()
@@ -226,7 +246,9 @@ def _run_step(command: tuple[str, ...]) -> int:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = OneLineParser(prog="python -m rig_autotune.reproduce", description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="python -m rig_autotune.reproduce", description=__doc__.splitlines()[0],
+                           epilog="SIGTERM stops the running step, its trials requeued; SIGUSR1 lets the running step "
+                                  "finish its trials and starts no other step. A rerun goes on either way.")
     parser.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="(default: quick)")
     parser.add_argument("--out", type=Path, help="results folder (default: results/PROFILE)")
     parser.add_argument("--workers", type=positive, default=4, help="worker processes of each study (default 4)")

@@ -380,6 +380,29 @@ def test_a_stop_signal_stops_the_workers_and_a_rerun_resumes(tmp_path, sent, sig
         assert finished.state == TrialState.COMPLETE and finished.params == trials[number].params
 
 
+def test_a_drain_lets_the_running_trials_finish_starts_no_other_and_a_rerun_goes_on(tmp_path):
+    """SIGUSR1 (a batch job's time limit): the trials running then complete, none fails or is requeued, no
+    worker takes another, and the command says so and exits 128 + SIGUSR1."""
+    db = tmp_path / "drain.db"
+    args = ["study", "--env", "nowall", "--mode", "fixed", "--profile", "smoke", "--trials", 4, "--workers", 2,
+            "--db", db]
+    parent = start(*args)
+    running = running_trials(db, NAMES[0], parent)
+    assert running, "no trial was seen running"
+    pids = children(parent.pid)
+    parent.send_signal(signal.SIGUSR1)
+    output, _ = parent.communicate(timeout=300)
+    assert parent.returncode == 128 + signal.SIGUSR1 and "drained by SIGUSR1" in output, output[-3000:]
+    assert not any(alive(pid) for pid in pids)
+    trials = study_of(sqlite_url(db), NAMES[0]).get_trials()
+    assert {t.number for t in running} <= {t.number for t in trials if t.state == TrialState.COMPLETE}
+    assert all(t.state == TrialState.COMPLETE for t in trials) and len(trials) < 4, [t.state for t in trials]
+    resumed = cli(*args)
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    trials = study_of(sqlite_url(db), NAMES[0]).get_trials()
+    assert len(trials) == 4 and all(t.state == TrialState.COMPLETE for t in trials)
+
+
 @pytest.fixture(scope="module")
 def postgres_url():
     """A fresh database on a PostgreSQL server on 127.0.0.1 (scripts/start-postgres.sh installs and starts

@@ -3,6 +3,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import optuna
+from optuna.trial import TrialState
+
 from rig_autotune.reproduce import plan, progress
 from studyrun import alive, children, running_trials
 
@@ -48,3 +51,20 @@ def test_a_small_plan_runs_every_step_and_a_rerun_runs_none(tmp_path):
     dry = subprocess.run([*args, "--dry-run"], capture_output=True, text=True, timeout=120)
     lines = [line for line in dry.stdout.splitlines() if line.startswith("[reproduce")]
     assert dry.returncode == 0 and len(lines) == 4 and all("plan 8/8 trials, ETA 0:00:00" in line for line in lines)
+
+
+def test_a_drain_lets_the_running_step_finish_its_trials_and_starts_no_other(tmp_path):
+    args = [sys.executable, "-m", "rig_autotune.reproduce", "--profile", "smoke", "--out", str(tmp_path),
+            "--workers", "2", "--envs", "nowall", "--curricula", "--no-e1", "--trials", "2", "--seeds", "1"]
+    drained = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    running = running_trials(tmp_path / "nowall.db", "nowall-fixed-smoke", drained)
+    assert running, "no trial was seen running"
+    drained.send_signal(signal.SIGUSR1)
+    output, _ = drained.communicate(timeout=600)
+    assert drained.returncode == 128 + signal.SIGUSR1, output[-3000:]
+    assert "drained by SIGUSR1" in output and "[reproduce] E2 nowall: TPE" not in output, output[-3000:]
+    storage = f"sqlite:///{tmp_path / 'nowall.db'}"
+    trials = optuna.load_study(study_name="nowall-fixed-smoke", storage=storage).get_trials()
+    assert {t.number for t in running} <= {t.number for t in trials if t.state == TrialState.COMPLETE}
+    assert all(t.state == TrialState.COMPLETE for t in trials), [t.state for t in trials]  # none requeued
+    assert "nowall-confirm-smoke" not in optuna.get_all_study_names(storage)  # the next step did not start
