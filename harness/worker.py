@@ -263,14 +263,14 @@ def work(target: StorageTarget, names: list[str], threads: int, device: str = "c
          keep_checkpoints: bool = False) -> None:
     lock = target.lock()
     joined = [join(target, lock, name) for name in names]
-    while not _draining.is_set():
+    while True:
         target.check_artifacts()  # before a claim: a trial it could not save would train for nothing
         # Blocked while claiming: an interrupt between ask() and the heartbeat would leave a trial
         # that is RUNNING for ever; it arrives once unblocked, inside _run's handler.
         signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
         with lock.held():
-            # A worker told to stop takes no new trial: it would be failed and requeued at once.
-            claim = _WAIT if _SIGNALS & signal.sigpending() else _claim(joined)
+            # A worker told to stop takes no new trial: it would be failed and requeued at once. One drained exits.
+            claim = _WAIT if _SIGNALS & signal.sigpending() else _DONE if _draining.is_set() else _claim(joined)
         if isinstance(claim, tuple):
             _run(*claim, target, threads, device, keep_checkpoints)
             continue
