@@ -82,10 +82,11 @@ def test_seeded_rollouts_identical(env_id):
     np.testing.assert_array_equal(states_a, states_b)
 
 
-# Seeded rollouts as computed with main's code at 0a7804a, before issue 22's speed-ups, which had to leave every
-# output as it was (experiments were running on the envs). The images depend on the rasteriser, so their digests
-# hold where they were made; the last bits of the arithmetic depend on the CPU (the info digests first pinned here
-# held on one machine and not on a Zen 4 EPYC, with the same packages), so the infos are pinned to 1e-7 everywhere.
+# Seeded rollouts of main's code at 0a7804a, before issue 22's speed-ups, which had to leave every output as it
+# was (experiments were running on the envs). The images depend on the rasteriser: their digests hold where they
+# were made. The last bits of the arithmetic depend on the CPU: digests of the infos made on one machine did not
+# hold on a Zen 4 EPYC with the same packages, so the infos are pinned as sums to 1e-7, which hold on any. The
+# sums were made on that EPYC, where 0a7804a's code and today's gave the same infos to the last bit.
 PINNED_RENDERER = ("llvmpipe (LLVM 15.0.6, 256 bits)", "4.5 (Compatibility Profile) Mesa 22.3.6")
 PINNED_FRAMES = {"reach": "ec6d5da710171ee2", "push": "89d33c6102d9f5aa", "multipush": "05a59a4cb9d5b96d"}
 # Summed over the steps: reward, goal, hand and puck distances, success, position, goal position, puck positions.
