@@ -72,7 +72,7 @@ def run_workers(target: StorageTarget, names: list[str], workers: int, threads: 
           f"on {target.shown}", file=sys.stderr)
     started = datetime.now()
     progress = _Progress(studies, plans, workers)
-    with _stop_signals() as received, _drain_signal() as drained:
+    with _stop_signals() as received, drain_signal() as drained:
         pool = _Pool(target, names, threads, devices, keep_checkpoints)
         try:
             while not received and pool.poll(lambda: all(_tally(studies[n]).finished(p) for n, p in plans.items())):
@@ -124,9 +124,9 @@ def _stop_signals() -> Iterator[list[signal.Signals]]:
 
 
 @contextmanager
-def _drain_signal() -> Iterator[list[signal.Signals]]:
-    """DRAIN_SIGNAL, recorded when it arrives inside (its default action would end the parent). Unblocked here:
-    `make reproduce` starts its steps with it blocked, as this parent starts its workers."""
+def drain_signal() -> Iterator[list[signal.Signals]]:
+    """DRAIN_SIGNAL, recorded when it arrives inside (its default action would end the process). Unblocked here:
+    `make reproduce` starts its steps with it blocked, as run_workers starts its workers."""
     received: list[signal.Signals] = []
     previous = signal.signal(DRAIN_SIGNAL, lambda signum, _frame: received.append(signal.Signals(signum)))
     mask = signal.pthread_sigmask(signal.SIG_UNBLOCK, {DRAIN_SIGNAL})

@@ -29,7 +29,7 @@ import studies
 from experiments import elbo_diversity
 from harness.args import OneLineParser, fail, positive
 from harness.definition import scaled_epochs
-from harness.launch import DRAIN_SIGNAL, clock
+from harness.launch import DRAIN_SIGNAL, clock, drain_signal
 from harness.plan import StudyPlan, Tally, study_name
 from harness.storage import resolve
 from rig.config import PROFILES, make_config
@@ -196,24 +196,24 @@ def status_line(index: int, steps: tuple[Step, ...], states: list[Progress], pro
 def run(steps: tuple[Step, ...], profile: str, workers: int) -> int:
     """Runs each unfinished step in order; the first failing step's exit code, else 0. After a drain (SIGUSR1),
     no step starts: 128 + the signal."""
-    drained: list[signal.Signals] = []
-    for index, step in enumerate(steps):
-        states = [progress(s, profile) for s in steps]  # again before each step: the last one stored trials
-        print(status_line(index, steps, states, profile, workers), file=sys.stderr, flush=True)
-        if step.trials and states[index].done >= step.trials:
-            continue
-        if drained:
-            print(f"reproduce: drained by {DRAIN_SIGNAL.name} before {step.name}; rerun the same command to go on",
-                  file=sys.stderr)
-            return 128 + DRAIN_SIGNAL
-        step.db.parent.mkdir(parents=True, exist_ok=True)
-        started = time.perf_counter()
-        code = _run_step(step, drained)
-        if code:
-            print(f"reproduce: {step.name} stopped with exit code {code}; rerun the same command to resume "
-                  f"(the step alone: python -m {' '.join(step.command)})", file=sys.stderr)
-            return code
-        print(f"[reproduce] {step.name}: done in {clock(time.perf_counter() - started)}", file=sys.stderr)
+    with drain_signal() as drained:
+        for index, step in enumerate(steps):
+            states = [progress(s, profile) for s in steps]  # again before each step: the last one stored trials
+            print(status_line(index, steps, states, profile, workers), file=sys.stderr, flush=True)
+            if step.trials and states[index].done >= step.trials:
+                continue
+            if drained:
+                print(f"reproduce: drained by {DRAIN_SIGNAL.name} before {step.name}; rerun the same command to go "
+                      "on", file=sys.stderr)
+                return 128 + DRAIN_SIGNAL
+            step.db.parent.mkdir(parents=True, exist_ok=True)
+            started = time.perf_counter()
+            code = _run_step(step, drained)
+            if code:
+                print(f"reproduce: {step.name} stopped with exit code {code}; rerun the same command to resume "
+                      f"(the step alone: python -m {' '.join(step.command)})", file=sys.stderr)
+                return code
+            print(f"[reproduce] {step.name}: done in {clock(time.perf_counter() - started)}", file=sys.stderr)
     print(f"reproduce: every step is done; the report is {steps[-1].db}", file=sys.stderr)
     return 0
 
