@@ -384,7 +384,10 @@ def test_a_drain_lets_the_running_trials_finish_starts_no_other_and_a_rerun_goes
     """SIGUSR1 (a batch job's time limit): the trials running then complete, none fails or is requeued, no
     worker takes another, and the command says so and exits 128 + SIGUSR1."""
     db = tmp_path / "drain.db"
-    args = ["study", "--env", "nowall", "--mode", "fixed", "--profile", "smoke", "--trials", 4, "--workers", 2,
+    # A smoke trial takes about a second, so a budget the workers could claim before the signal reaches them
+    # (a loaded CI machine: 4 was) would end the study at exit 0; 16 leaves room.
+    budget = 16
+    args = ["study", "--env", "nowall", "--mode", "fixed", "--profile", "smoke", "--trials", budget, "--workers", 2,
             "--db", db]
     parent = start(*args)
     running = running_trials(db, NAMES[0], parent)
@@ -396,11 +399,11 @@ def test_a_drain_lets_the_running_trials_finish_starts_no_other_and_a_rerun_goes
     assert not any(alive(pid) for pid in pids)
     trials = study_of(sqlite_url(db), NAMES[0]).get_trials()
     assert {t.number for t in running} <= {t.number for t in trials if t.state == TrialState.COMPLETE}
-    assert all(t.state == TrialState.COMPLETE for t in trials) and len(trials) < 4, [t.state for t in trials]
+    assert all(t.state == TrialState.COMPLETE for t in trials) and len(trials) < budget, [t.state for t in trials]
     resumed = cli(*args)
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     trials = study_of(sqlite_url(db), NAMES[0]).get_trials()
-    assert len(trials) == 4 and all(t.state == TrialState.COMPLETE for t in trials)
+    assert len(trials) == budget and all(t.state == TrialState.COMPLETE for t in trials)
 
 
 @pytest.fixture(scope="module")
