@@ -54,8 +54,10 @@ def test_a_small_plan_runs_every_step_and_a_rerun_runs_none(tmp_path):
 
 
 def test_a_drain_lets_the_running_step_finish_its_trials_and_starts_no_other(tmp_path):
+    # 8 trials a study, 16 in the step: with 4, a loaded machine let the 2 workers claim them all before the
+    # signal reached them, and the step was rightly done
     args = [sys.executable, "-m", "rig_autotune.reproduce", "--profile", "smoke", "--out", str(tmp_path),
-            "--workers", "2", "--envs", "nowall", "--curricula", "--no-e1", "--trials", "2", "--seeds", "1"]
+            "--workers", "2", "--envs", "nowall", "--curricula", "--no-e1", "--trials", "8", "--seeds", "1"]
     drained = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     running = running_trials(tmp_path / "nowall.db", "nowall-fixed-smoke", drained)
     assert running, "no trial was seen running"
