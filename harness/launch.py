@@ -18,7 +18,7 @@ import threading
 import time
 from contextlib import contextmanager
 from datetime import datetime
-from typing import Iterator
+from typing import Callable, Iterator
 
 import optuna
 from tqdm import tqdm
@@ -81,7 +81,8 @@ def run_workers(target: StorageTarget, names: list[str], workers: int, threads: 
                                file=sys.stderr)
                     pool.drain()
                 progress.update()
-                _sleep_unless(received, POLL_S)
+                # woken by a drain too: the workers hear of it within 0.1 s, not after the rest of the poll
+                _sleep_until(lambda: bool(received) or bool(drained) and not pool.draining, POLL_S)
         finally:
             pool.stop()  # after a stop signal, and after an exception of the progress lines: no worker is left
     if received:
@@ -137,10 +138,11 @@ def drain_signal() -> Iterator[list[signal.Signals]]:
         signal.signal(DRAIN_SIGNAL, previous)
 
 
-def _sleep_unless(received: list, seconds: float, step: float = 0.1) -> None:
-    """time.sleep(seconds), cut short once `received` holds a signal (a handler that returns does not end a sleep)."""
+def _sleep_until(woken: Callable[[], bool], seconds: float, step: float = 0.1) -> None:
+    """time.sleep(seconds), cut short once `woken()`, e.g. when a signal was recorded (a handler that returns does
+    not end a sleep)."""
     deadline = time.monotonic() + seconds
-    while not received and time.monotonic() < deadline:
+    while not woken() and time.monotonic() < deadline:
         time.sleep(min(step, max(0.0, deadline - time.monotonic())))
 
 

@@ -297,14 +297,14 @@ def test_the_parents_stop_signal_is_recorded_where_it_lands_not_raised_there():
     """The parent reads the storage between its sleeps: a stop signal raised as an exception inside such a read
     became the read's own error (a StorageInternalError: exit 1, not 128 + the signal), so it is only recorded;
     the sleep ends at once, and a second signal does not interrupt the stopping."""
-    from harness.launch import _sleep_unless, _stop_signals
+    from harness.launch import _sleep_until, _stop_signals
 
     before = signal.getsignal(signal.SIGTERM)
     with _stop_signals() as received:
         os.kill(os.getpid(), signal.SIGTERM)
         os.kill(os.getpid(), signal.SIGINT)
         started = time.monotonic()
-        _sleep_unless(received, 60)
+        _sleep_until(lambda: bool(received), 60)
         assert time.monotonic() - started < 5
     assert received == [signal.SIGTERM]
     assert signal.getsignal(signal.SIGTERM) is before
