@@ -384,7 +384,7 @@ def test_a_drain_lets_the_running_trials_finish_starts_no_other_and_a_rerun_goes
     """SIGUSR1 (a batch job's time limit): the trials running then complete, none fails or is requeued, no
     worker takes another, and the command says so and exits 128 + SIGUSR1."""
     db = tmp_path / "drain.db"
-    # A smoke trial takes about a second, so a budget the workers could claim before the signal reaches them
+    # A smoke trial takes a few seconds, so a budget the workers could claim before the signal reaches them
     # (a loaded CI machine: 4 was) would end the study at exit 0; 16 leaves room.
     budget = 16
     args = ["study", "--env", "nowall", "--mode", "fixed", "--profile", "smoke", "--trials", budget, "--workers", 2,
