@@ -56,8 +56,10 @@ system-deps:
 test: $(VENV)/.pbt bytecode system-deps
 	$(PY) -m pytest -q -n auto --dist loadfile --no-loadscope-reorder --durations=15
 
+# QUICK=1: about a minute (SAC at quick sizes, the navigation envs, the VAE); no trials, epochs or robot envs.
+QUICK :=
 bench: $(VENV)/.bench bytecode system-deps
-	$(PY) -m benchmarks
+	$(PY) -m benchmarks $(if $(QUICK),--quick)
 
 train: venv system-deps
 	$(VENV)/bin/rig-autotune train --env '$(ENV)' --profile '$(PROFILE)' --seed '$(SEED)' --out 'runs/$(ENV)-$(PROFILE)-s$(SEED)'

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import torch
 
-from benchmarks.trainer_speed import _sac_rates, _vae_line
+from benchmarks.trainer_speed import _sac_rates, vae_lines
 
 TRIAL_EPOCHS = 50
 """epochs of one trial of the static envs (the authors' configs)"""
@@ -131,7 +131,8 @@ def main(argv: list[str] | None = None) -> None:
     slowdown = max(1.0, WORKERS * single / shared)
     log(f"SAC float32, {WORKERS} processes on one device: {shared:7.1f} updates/s together "
         f"({single:.1f} alone): each runs {slowdown:.2f}x slower than alone")
-    log(_vae_line(args.device, steps=300))
+    for line in vae_lines(args.device, steps=300):
+        log(line)
 
     for env in ("nowall", "push"):
         lines, trial_s, gpu_share = epoch_lines(env, args.profile, args.device, args.threads)

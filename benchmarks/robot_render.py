@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -63,13 +64,13 @@ def _step_parts(env, rng) -> tuple[float, float, float]:
     return 1e6 * total / steps, 1e6 * rendering[0] / steps, 1e6 * posing[0] / steps
 
 
-def run() -> list[str]:
+def run() -> Iterator[str]:
     from rig.envs.robot import FRAME_SKIP, RobotEnv  # picks MUJOCO_GL before mujoco is imported
 
     import mujoco
 
-    lines = [f"robot envs: MUJOCO_GL={os.environ.get('MUJOCO_GL', 'unset')}, mujoco {mujoco.__version__}, "
-             f"{os.cpu_count()} x {cpu_name()}, load {os.getloadavg()[0]:.1f}"]
+    yield (f"robot envs: MUJOCO_GL={os.environ.get('MUJOCO_GL', 'unset')}, mujoco {mujoco.__version__}, "
+           f"{os.cpu_count()} x {cpu_name()}, load {os.getloadavg()[0]:.1f}")
     slowest = float("inf")
     for task in ("reach", "push", "multipush"):
         env = RobotEnv(task)
@@ -92,20 +93,20 @@ def run() -> list[str]:
         bare = _step_rate(env, rng)
         env.model.geom_group[arm] = 1
         env.close()
-        lines.append(
+        yield (
             f"  {task:9s} render {fps:5.0f} frames/s (48x48)  physics {physics:6.0f} steps/s  "
             f"env {steps:5.0f} steps+frames/s ({cpu_steps:5.0f} per CPU-second; {FRAME_SKIP} substeps + arm pose "
             f"+ 1 frame each, {100 * frame_us / step_us:.0f}% of it rendering; {bare:5.0f} with the arm not drawn)"
         )
         substeps_us = 1e6 * FRAME_SKIP / cpu_physics
-        lines.append(
+        yield (
             f"  {'':9s} a step's CPU time: {step_us:3.0f} us = frame {frame_us:3.0f} + arm pose {pose_us:3.0f} "
             f"+ physics and Python {step_us - frame_us - pose_us:3.0f} ({FRAME_SKIP} substeps alone: {substeps_us:3.0f})"
         )
-    lines.append(f"  robot steps+frames per CPU-second, the slowest task: {slowest:.0f} "
-                 f"({'at least' if slowest >= TARGET else 'below'} the target of {TARGET} a second)")
-    return lines
+    yield (f"  robot steps+frames per CPU-second, the slowest task: {slowest:.0f} "
+           f"({'at least' if slowest >= TARGET else 'below'} the target of {TARGET} a second)")
 
 
 if __name__ == "__main__":
-    print("\n".join(run()))
+    for line in run():
+        print(line, flush=True)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import torch
 
-FORMAT = 1
+FORMAT = 2
 """the layout of the file; a file of another layout is refused"""
 TMP_SUFFIX = ".tmp"
 """of the temporary file a checkpoint is written to before it is renamed into place"""

@@ -123,6 +123,8 @@ class TrainConfig:
     """SAC's matrix products in bfloat16 (several times faster on CPUs with AMX; float32 weights)"""
     vae_bf16: bool = False
     """the VAE's convolutions and hidden layers in bfloat16 (faster on CPUs with AMX; float32 weights, heads and L)"""
+    vae_fast: bool = True
+    """the VAE's faster path (rig.vae.ConvVAE): the same network and L; False: the earlier one, for `make bench`"""
 
     # --- goal relabelling (SPEC section 3) ---
     relabel_rollout: float = 0.2

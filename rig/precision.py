@@ -30,11 +30,11 @@ def native(device: str) -> bool:
     AVX-512 BF16 (read from /proc/cpuinfo's flags; False where there is none)."""
     if device.startswith("cuda"):
         return torch.cuda.is_bf16_supported()
-    return bool(_cpu_flags() & {"amx_bf16", "avx512_bf16"})
+    return bool(cpu_flags() & {"amx_bf16", "avx512_bf16"})
 
 
 @cache
-def _cpu_flags() -> frozenset[str]:
+def cpu_flags() -> frozenset[str]:
     try:
         text = Path("/proc/cpuinfo").read_text()
     except OSError:

@@ -27,11 +27,11 @@ from rig.checkpoint import write_atomically
 from rig.config import TrainConfig
 from rig.vae import ElboTerms
 
-FORMAT = 3
+FORMAT = 4
 """bumped whenever what pretraining does or what an entry holds changes, so old entries are not used"""
 
 KEY_FIELDS = ("pretrain_seed", "max_path_length", "threads", "device", "latent_dim", "beta", "elbo_convention", "vae_lr",
-              "vae_pretrain_images", "vae_pretrain_epochs", "vae_pretrain_batch_size")
+              "vae_pretrain_images", "vae_pretrain_epochs", "vae_pretrain_batch_size", "vae_fast")
 """the config fields pretraining depends on (besides the first stage's env); threads, since the number of
 threads can change the order of a sum and so the last bits"""
 

@@ -102,17 +102,17 @@ class SAC:
         self.log_alpha = torch.zeros(1, device=self.device, requires_grad=True)
         self.target_entropy = -float(action_dim)
         self.gamma, self.tau, self.bf16 = gamma, tau, bool(bf16)
-        self.policy_optimizer = torch.optim.Adam(self.policy.parameters(), lr=policy_lr, fused=True)
-        self.q_optimizer = torch.optim.Adam(self.q.parameters(), lr=q_lr, fused=True)
-        self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=alpha_lr, fused=True)
+        # One Adam over three groups: one step a update instead of three (each step costs Python overhead).
+        self.optimizer = torch.optim.Adam([{"params": self.policy.parameters(), "lr": policy_lr},
+                                           {"params": self.q.parameters(), "lr": q_lr},
+                                           {"params": [self.log_alpha], "lr": alpha_lr}], fused=True)
         self._q_params = list(self.q.parameters())
         self._q_target_params = list(self.q_target.parameters())
 
     def state_dict(self) -> dict:
-        """Networks, temperature and the three optimisers' states."""
+        """Networks, temperature and the optimiser's state."""
         return {"policy": self.policy.state_dict(), "q": self.q.state_dict(), "q_target": self.q_target.state_dict(),
-                "log_alpha": self.log_alpha.detach().clone(), "policy_optimizer": self.policy_optimizer.state_dict(),
-                "q_optimizer": self.q_optimizer.state_dict(), "alpha_optimizer": self.alpha_optimizer.state_dict()}
+                "log_alpha": self.log_alpha.detach().clone(), "optimizer": self.optimizer.state_dict()}
 
     def load_state_dict(self, state: dict) -> None:
         """In place, so the parameter lists the optimisers and the Polyak step hold stay valid."""
@@ -120,8 +120,7 @@ class SAC:
             getattr(self, name).load_state_dict(state[name])
         with torch.no_grad():
             self.log_alpha.copy_(state["log_alpha"])
-        for name in ("policy_optimizer", "q_optimizer", "alpha_optimizer"):
-            getattr(self, name).load_state_dict(state[name])
+        self.optimizer.load_state_dict(state["optimizer"])
 
     def _precision(self):
         """bfloat16 matrix products in the hidden layers (output layers, losses, weights, gradients and
@@ -150,25 +149,22 @@ class SAC:
             target_v = self.q_target(next_state, next_action).min(dim=0).values - alpha * next_log_prob
             y = batch.reward + self.gamma * (1.0 - batch.done) * target_v
         q_loss = 0.5 * (self.q(state, batch.action) - y).pow(2).mean(dim=1).sum()
-        self.q_optimizer.zero_grad(set_to_none=True)
-        q_loss.backward()
-        self.q_optimizer.step()
 
-        # policy: E[alpha * log pi(a|s) - min_k Q_k(s, a)], a ~ pi(.|s). Q's weights need no gradient
-        # here, only its input does: skipping them saves a third of the Q backward pass.
+        # policy: E[alpha * log pi(a|s) - min_k Q_k(s, a)], a ~ pi(.|s). Q's weights take no gradient from it,
+        # only its input does: that also saves a third of the Q backward pass.
         action, log_prob = self.policy(state)
         self.q.requires_grad_(False)
         policy_loss = (alpha * log_prob - self.q(state, action).min(dim=0).values).mean()
-        self.policy_optimizer.zero_grad(set_to_none=True)
-        policy_loss.backward()
         self.q.requires_grad_(True)
-        self.policy_optimizer.step()
 
         # alpha: drives the policy's entropy towards -|A|
         alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
-        self.alpha_optimizer.zero_grad(set_to_none=True)
-        alpha_loss.backward()
-        self.alpha_optimizer.step()
+
+        # As in rlkit's SACTrainer (the authors' code), every loss comes from the same parameters before any
+        # step. The three reach disjoint parameters, so one backward pass of their sum gives each its own gradient.
+        self.optimizer.zero_grad(set_to_none=True)
+        (q_loss + policy_loss + alpha_loss).backward()
+        self.optimizer.step()
 
         with torch.no_grad():
             torch._foreach_lerp_(self._q_target_params, self._q_params, self.tau)

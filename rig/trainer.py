@@ -31,6 +31,7 @@ from rig.envs import env_schedule, make_env
 from rig.pretrain_cache import Pretrained, PretrainCache, key
 from rig.sac import SAC
 from rig.conventions import IMAGE_SHAPE
+from rig.memory import keep_freed_memory
 from rig.vae import ConvVAE, ElboTerms, VAETrainer
 
 
@@ -133,12 +134,11 @@ def _start(config: TrainConfig, env_name: str, cache: PretrainCache | None = Non
 def _pretrained(config: TrainConfig, env_name: str, cache: PretrainCache | None) -> tuple[VAETrainer, ElboTerms]:
     """The VAE pretrained on goal images of `env_name`, from config.pretrain_seed's streams alone, or the
     same VAE from the cache."""
-    if config.threads:  # the number of threads can change a sum's order and so the last bits (the cache key has it)
-        torch.set_num_threads(config.threads)
+    _set_up_process(config)
     torch_seed, images_seed, batches_seed = np.random.SeedSequence([config.pretrain_seed, 1]).spawn(3)
     torch.manual_seed(int(torch_seed.generate_state(1)[0]))
     # Built on the CPU and then moved: the same weights on every device.
-    vae = ConvVAE(config.latent_dim, config.vae_bf16).to(config.device)
+    vae = ConvVAE(config.latent_dim, config.vae_bf16, config.vae_fast).to(config.device)
     trainer = VAETrainer(vae, config.beta, config.vae_lr, config.elbo_convention)
 
     def pretrained() -> ElboTerms:
@@ -159,6 +159,12 @@ def _pretrained(config: TrainConfig, env_name: str, cache: PretrainCache | None)
             return trainer, terms
     trainer.load_state_dict(found.trainer)
     return trainer, found.terms
+
+
+def _set_up_process(config: TrainConfig) -> None:
+    if config.threads:  # the number of threads can change a sum's order and so the last bits (the cache key has it)
+        torch.set_num_threads(config.threads)
+    keep_freed_memory()
 
 
 def pretrain(config: TrainConfig, cache: PretrainCache | None = None) -> ElboTerms:
@@ -306,16 +312,15 @@ def _resumed(config: TrainConfig, schedule: tuple[tuple[int, str], ...], state: 
         raise CheckpointError(f"the checkpoint was saved by a run with other settings: {'; '.join(differences)}")
     if not 1 <= state.epochs_done <= config.epochs:
         raise CheckpointError(f"the checkpoint holds {state.epochs_done} epochs; this run has {config.epochs}")
-    if config.threads:
-        torch.set_num_threads(config.threads)
+    _set_up_process(config)
     last = state.epochs_done - 1
     stage = max(i for i, (first, _) in enumerate(schedule) if first <= last)
     env_name = schedule[stage][1]
     env, eval_env = _make_envs(env_name, config, stage)
     try:
         action_dim = int(np.prod(env.action_space.shape))
-        vae_trainer = VAETrainer(ConvVAE(config.latent_dim, config.vae_bf16).to(config.device), config.beta,
-                                 config.vae_lr, config.elbo_convention)
+        vae_trainer = VAETrainer(ConvVAE(config.latent_dim, config.vae_bf16, config.vae_fast).to(config.device),
+                                 config.beta, config.vae_lr, config.elbo_convention)
         vae_trainer.load_state_dict(state.vae)
         sac = _new_sac(config, action_dim)
         sac.load_state_dict(state.sac)

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from rig import checkpoint as checkpoint_module
-from rig.checkpoint import CheckpointError, load
+from rig.checkpoint import FORMAT, CheckpointError, load
 from rig.config import make_config
 from rig.trainer import train
 
@@ -123,7 +123,7 @@ def test_a_truncated_or_foreign_file_gives_one_line(tmp_path):
             load(tmp_path / name)
         assert "\n" not in str(raised.value)
     torch.save({"weights": torch.zeros(3)}, tmp_path / "other.pt")  # a readable file that is no checkpoint
-    with pytest.raises(CheckpointError, match="not a rig checkpoint of format 1"):
+    with pytest.raises(CheckpointError, match=f"not a rig checkpoint of format {FORMAT}"):
         load(tmp_path / "other.pt")
 
 

@@ -136,3 +136,37 @@ def test_bfloat16_keeps_q_values_apart_at_large_magnitudes():
     assert qs[True].dtype == torch.float32 and (qs[False] < -150).all()
     assert qs[True][0].unique().numel() > 900
     assert (qs[True] - qs[False]).abs().max() < 0.05
+
+
+def test_every_loss_comes_from_the_same_parameters_and_reaches_only_its_own():
+    """As rlkit's SACTrainer: Q, policy and alpha losses from the parameters before the step, each parameter
+    with the gradient of its own loss alone (the policy's loss moves no Q weight)."""
+    sac = make_sac(q_lr=0.0, policy_lr=0.0, alpha_lr=0.0)  # the step changes nothing: .grad holds what it used
+    with torch.no_grad():
+        sac.log_alpha.fill_(-0.7)  # alpha != 1, so a loss that took the wrong alpha would show
+    batch = make_batch()
+    torch.manual_seed(5)
+    sac.update(batch)
+    got = {name: p.grad.clone() for name, p in [*sac.q.named_parameters(prefix="q"),
+                                               *sac.policy.named_parameters(prefix="policy")]}
+    got["log_alpha"] = sac.log_alpha.grad.clone()
+
+    state, next_state = torch.cat([batch.obs, batch.goal], 1), torch.cat([batch.next_obs, batch.goal], 1)
+    alpha = math.exp(-0.7)
+    torch.manual_seed(5)
+    with torch.no_grad():
+        next_action, next_log_prob = sac.policy(next_state)
+        y = batch.reward + 0.99 * (sac.q_target(next_state, next_action).min(0).values - alpha * next_log_prob)
+    q_loss = 0.5 * ((sac.q(state, batch.action) - y) ** 2).mean(1).sum()
+    action, log_prob = sac.policy(state)
+    policy_loss = (alpha * log_prob - sac.q(state, action).min(0).values).mean()
+    alpha_loss = -(sac.log_alpha * (log_prob.detach() - 2.0)).mean()  # target entropy -|A| = -2
+    q_params, policy_params = list(sac.q.parameters()), list(sac.policy.parameters())
+    expected = dict(zip([n for n, _ in sac.q.named_parameters(prefix="q")], torch.autograd.grad(q_loss, q_params,
+                                                                                               retain_graph=True)))
+    expected.update(zip([n for n, _ in sac.policy.named_parameters(prefix="policy")],
+                        torch.autograd.grad(policy_loss, policy_params, retain_graph=True)))
+    expected["log_alpha"] = torch.autograd.grad(alpha_loss, sac.log_alpha)[0]
+    assert got.keys() == expected.keys()
+    for name in got:
+        torch.testing.assert_close(got[name], expected[name], rtol=1e-5, atol=1e-6, msg=name)

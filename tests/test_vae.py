@@ -118,3 +118,53 @@ def test_bfloat16_changes_l_by_well_under_a_percent():
     trainer = VAETrainer(bf16, beta=20.0, lr=1e-3)
     losses = [trainer.train_step(frames[:64]) for _ in range(5)]
     assert losses[-1] < losses[0]
+
+
+def test_subpixel_kernel_computes_the_transposed_convolution():
+    """A stride-s transposed convolution with kernel m * s is a stride-1 convolution into s^2 interleaved
+    images, whatever the weights."""
+    from rig.vae import depth_to_space, subpixel_kernel
+
+    torch.manual_seed(0)
+    for c_in, c_out, k, s in ((16, 3, 6, 3), (4, 2, 4, 2), (3, 5, 3, 1)):
+        deconv = torch.nn.ConvTranspose2d(c_in, c_out, k, stride=s)
+        x = torch.randn(2, c_in, 5, 5)
+        weight, bias = subpixel_kernel(deconv)
+        y = depth_to_space(F.conv2d(x, weight, bias, padding=weight.shape[-1] - 1), s)
+        torch.testing.assert_close(y, deconv(x), rtol=1e-5, atol=1e-5)
+
+
+def test_subpixel_tensor_is_the_images_in_the_decoders_layout():
+    from rig.vae import depth_to_space, to_subpixel_tensor
+
+    frames = np.random.default_rng(0).integers(0, 256, (3, 48, 48, 3), dtype=np.uint8)
+    sub = to_subpixel_tensor(frames, 3)
+    assert sub.shape == (3, 27, 16, 16) and sub.is_contiguous(memory_format=torch.channels_last)
+    assert torch.equal(depth_to_space(sub, 3), to_tensor(frames))
+    assert sub[1, (2 * 3 + 1) * 3 + 0, 4, 5] == frames[1, 3 * 4 + 2, 3 * 5 + 1, 0] / 255.0  # r_h 2, r_w 1, red
+
+
+def test_the_fast_path_computes_the_earlier_paths_l_and_gradients():
+    """The same weights and the same draws give the same L, terms and gradients on both paths, in training
+    (z sampled) and in the measurement (z = mu); the images they decode agree too."""
+    torch.manual_seed(0)
+    earlier, fast = ConvVAE(4, fast=False), ConvVAE(4)
+    fast.load_state_dict(earlier.state_dict())
+    frames = np.random.default_rng(0).integers(0, 256, (16, 48, 48, 3), dtype=np.uint8)
+    for sample in (True, False):
+        results = []
+        for vae in (earlier, fast):
+            vae.zero_grad()
+            torch.manual_seed(1)
+            sse, kl = vae.sse_and_kl(frames, sample)
+            (128 * sse + 20.0 * kl).backward()
+            results.append((sse, kl, {name: p.grad for name, p in vae.named_parameters()}))
+        (sse_e, kl_e, grads_e), (sse_f, kl_f, grads_f) = results
+        torch.testing.assert_close(sse_f, sse_e, rtol=1e-5, atol=0)
+        torch.testing.assert_close(kl_f, kl_e, rtol=1e-6, atol=0)
+        for name in grads_e:
+            torch.testing.assert_close(grads_f[name], grads_e[name], rtol=1e-4, atol=1e-4 * grads_e[name].abs().max(),
+                                       msg=name)
+    z = torch.randn(4, 4)
+    torch.testing.assert_close(fast.decode(z), earlier.decode(z), rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(fast.encode_mean(frames), earlier.encode_mean(frames), rtol=1e-5, atol=1e-6)
