@@ -44,9 +44,9 @@ from optuna.distributions import CategoricalDistribution
 from optuna.trial import TrialState
 from torch.nn import functional as F
 
-from experiments.attrs import ELBO_DIVERSITY_ATTR as STUDY_ATTR
-from experiments.attrs import ROBOT_VARIABLES
 from harness.args import OneLineParser, fail, positive
+from harness.records import ELBO_DIVERSITY_ATTR as STUDY_ATTR
+from harness.records import ROBOT_VARIABLES
 from harness.storage import default_db, resolve
 from rig.config import PROFILES as TRAIN_PROFILES
 from rig.config import make_config

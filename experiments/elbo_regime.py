@@ -28,8 +28,8 @@ import optuna
 from optuna.trial import TrialState
 
 import studies
-from experiments.attrs import ELBO_REGIME_ATTR as STUDY_ATTR
 from harness.args import OneLineParser, fail, positive
+from harness.records import ELBO_REGIME_ATTR as STUDY_ATTR
 from harness.storage import resolve
 from rig.config import PROFILES, make_config
 from rig.device import cpu_name

@@ -22,8 +22,7 @@ from optuna.trial import TrialState
 
 from harness.args import OneLineParser, fail
 from harness.definition import OPTUNA_BEST
-from reports.catalog import Catalog, open_catalog
-from reports.gather import MissingData, Stat, gather_totals, harness_studies
+from harness.records import Catalog, Stat, open_catalog
 from rig.config import PROFILES
 
 
@@ -56,23 +55,21 @@ def gather_pruning_cost(catalogs: tuple[Catalog, ...], env: str, profile: str) -
     confirmation of its best value."""
     rows = []
     for one in catalogs:
-        try:
-            confirmed = {r.method: r.objective for r in gather_totals(one, profile).rows if r.env == env}
-        except MissingData:
-            confirmed = {}
-        for ref in harness_studies(one, profile, "tpe", False).get(env, []):
-            trials = ref.storage.get_all_trials(ref.storage.get_study_id_from_name(ref.name), deepcopy=False)
-            done = [t for t in trials if t.state == TrialState.COMPLETE]
-            mode = ref.plan["mode"]
+        confirm = one.harness_studies(profile, "confirm", False).get(env, [])[:1]
+        by_method: dict[str, list[float]] = {}
+        for run in (r for ref in confirm for r in ref.complete if r.cost):
+            by_method.setdefault(run.method, []).append(run.value)
+        for ref in one.harness_studies(profile, "tpe", False).get(env, []):
+            done = ref.complete
+            mode = ref.plan.mode
+            values = by_method.get(OPTUNA_BEST[mode])
             rows.append(StudyCost(
-                ref.db, ref.name, mode, ref.plan.get("pruner", "none"), len(done),
-                sum(t.state == TrialState.PRUNED for t in trials), ref.plan["budget"],
-                min(t.values[0] for t in done) if done else None,
-                sum(t.user_attrs.get("cost", {}).get("cpu_s", 0.0) for t in trials),
-                sum(t.user_attrs.get("resumed_from_epoch", 0) for t in trials if t.state != TrialState.FAIL),
-                tuple((t.datetime_start, t.datetime_complete) for t in trials
-                      if t.datetime_start and t.datetime_complete),
-                confirmed.get(OPTUNA_BEST[mode])))
+                ref.db, ref.name, mode, ref.plan.pruner, len(done), ref.pruned, ref.plan.budget,
+                min(r.value for r in done) if done else None,
+                sum(r.cost.cpu_s for r in ref.runs if r.cost),
+                sum(r.attrs.get("resumed_from_epoch", 0) for r in ref.runs if r.state != TrialState.FAIL),
+                tuple((r.started, r.ended) for r in ref.runs if r.started and r.ended),
+                Stat.of(values) if values else None))
     return tuple(rows)
 
 

@@ -113,7 +113,12 @@ class StudyPlan:
     def from_study(cls, study: optuna.Study) -> StudyPlan:
         if PLAN_ATTR not in study.user_attrs:
             raise ValueError(f"study {study.study_name} was not created by rig-autotune (it has no plan)")
-        values = dict(study.user_attrs[PLAN_ATTR])
+        return cls.from_attrs(study.user_attrs[PLAN_ATTR])
+
+    @classmethod
+    def from_attrs(cls, attr: dict) -> StudyPlan:
+        """The plan as `to_attr` stored it, the fields added since at the values they had before."""
+        values = dict(attr)
         values.setdefault("objectives", DISTANCE_ONLY)
         values.setdefault("bf16", False)
         values.setdefault("vae_seed", None)

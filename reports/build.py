@@ -18,8 +18,8 @@ import matplotlib.pyplot as plt
 import optuna
 
 from harness.definition import LIMITED_BASELINES, count_scale
+from harness.records import Catalog, open_catalog
 from harness.storage import check_writable, local_dbs, shown_url
-from reports.catalog import Catalog, open_catalog, pruned_count
 from reports.claims import ALPHA, ClaimsChange, ClaimsTable, gather_claims, gather_claims_change
 from reports.draw import draw_bands, draw_coverage, draw_history, draw_importances, draw_pareto, draw_schedules
 from reports.gather import (AT_BOUND, BandFigure, CoverageFigure, MissingData, ParetoFigure, RegimeComparison,
@@ -416,7 +416,7 @@ def optuna_sections(catalog: Catalog, profile: str, out: Path) -> list[Section]:
     for ref in refs:
         study = optuna.load_study(study_name=ref.name, storage=ref.storage)
         files = _save(draw_history(study), out, f"optuna-history-{ref.name}")
-        pruned = pruned_count(ref)
+        pruned = ref.pruned
         note = f"- Pruned: {pruned} trials, stopped early by the study's pruner (not drawn)\n" if pruned else ""
         text = f"- Data: `{ref.db}`: `{ref.name}`\n- Profile: `{profile}`\n{note}\n{_image(files, ref.name + ' history')}"
         params = {name for t in study.get_trials(deepcopy=False) for name in t.params}

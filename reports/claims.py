@@ -28,11 +28,9 @@ from statsmodels.stats.multitest import multipletests
 from statsmodels.stats.weightstats import ttost_paired
 
 from harness.definition import GIVEN, LIMITED_BASELINES, OPTUNA_BEST, count_scale
-from harness.plan import Tally
-from reports.gather import (AT_BOUND, PAPER_ENVS, ROBOT_PANELS, BandFigure, MissingData, Stat, TotalsRow,
-                            gather_curriculum, gather_elbo_classes, gather_elbo_robot, gather_regime, gather_totals,
-                            harness_studies, stage_ends)
-from reports.catalog import Catalog, complete_runs
+from harness.records import PAPER_ENVS, Catalog, Stat
+from reports.gather import (AT_BOUND, ROBOT_PANELS, BandFigure, MissingData, TotalsRow, gather_curriculum,
+                            gather_elbo_classes, gather_elbo_robot, gather_regime, gather_totals, stage_ends)
 from rig.envs import CURRICULA
 
 REPRODUCED, PARTLY, NOT_REPRODUCED, INCONCLUSIVE, NO_DATA = ("reproduced", "partly", "not reproduced", "inconclusive",
@@ -252,21 +250,17 @@ def _not_done(catalog: Catalog, profile: str, curricula: bool) -> list[str]:
     failed without a COMPLETE retry: one that failed with an error is not run again). One with none
     complete is named where its data is missing."""
     notes = []
-    for refs in harness_studies(catalog, profile, "confirm", curricula).values():
+    for refs in catalog.harness_studies(profile, "confirm", curricula).values():
         ref = refs[0]
-        trials = ref.storage.get_all_trials(ref.storage.get_study_id_from_name(ref.name), deepcopy=False)
-        tally = Tally.of(trials)
-        if not tally.complete or tally.complete >= ref.plan["budget"]:
+        complete = len(ref.complete)
+        if not complete or complete >= ref.plan.budget:
             continue
-        def run(t):
-            return t.user_attrs.get("method"), t.user_attrs.get("seed")
-
-        taken = {run(t) for t in trials if t.state != TrialState.FAIL}  # done, or a retry still to come
-        lost = sorted({(*run(t), "error" in t.user_attrs) for t in trials
-                       if t.state == TrialState.FAIL and run(t) not in taken})
+        taken = {(r.method, r.seed) for r in ref.runs if r.state != TrialState.FAIL}  # done, or a retry to come
+        lost = sorted({(r.method, r.seed, r.error) for r in ref.runs
+                       if r.state == TrialState.FAIL and (r.method, r.seed) not in taken})
         failed = "; ".join(f"{method} seed {seed} failed{' with an error (not rerun)' if error else ''}"
                            for method, seed, error in lost)
-        notes.append(f"`{ref.name}`: {tally.complete} of {ref.plan['budget']} planned runs complete"
+        notes.append(f"`{ref.name}`: {complete} of {ref.plan.budget} planned runs complete"
                      + (f", without a COMPLETE retry: {failed}" if failed else ""))
     return notes
 
@@ -489,11 +483,11 @@ def _configs(catalog: Catalog, profile: str) -> dict[str, dict]:
     found: dict[str, dict] = {}
     for kind in ("confirm", "tpe"):
         for curricula in (False, True):
-            for env, refs in harness_studies(catalog, profile, kind, curricula).items():
+            for env, refs in catalog.harness_studies(profile, kind, curricula).items():
                 run = None if env in found else \
-                    next((run for ref in refs for run in complete_runs(ref) if "config" in run.attrs), None)
+                    next((run for ref in refs for run in ref.complete if run.config is not None), None)
                 if run is not None:
-                    found[env] = run.attrs["config"]
+                    found[env] = run.config
     return found
 
 

@@ -11,21 +11,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
-import gymnasium as gym
 import numpy as np
 
-from experiments.attrs import ROBOT_VARIABLES
-from harness.choices import OBJECTIVES, cost_value
+from harness.choices import OBJECTIVES
 from harness.definition import (GIVEN, LIMITED_BASELINES, OPTUNA_BEST, PBT_BEST, PBT_METHOD, TPE_METHODS,
                                 PaperResult, count_scale)
-from harness.plan import DISTANCE_ONLY
-from reports.catalog import Catalog, Run, StudyRef, complete_runs, load_trajectories, pruned_count
-from rig.envs import CURRICULA, ENV_IDS
+from harness.records import (ROBOT_VARIABLES, Catalog, Run, Stat, StudyRef, env_kind, env_order, sample_std)
+from rig.envs import CURRICULA
 from rig.conventions import CONVENTIONS, IMAGE_SHAPE
 from studies import load
-
-PAPER_ENVS = ("push", "multipush", "nowall", "multiwall")
-"""the paper's E2 environments, in its order; other envs with studies follow alphabetically"""
 METHODS = (OPTUNA_BEST["autotune"], OPTUNA_BEST["fixed"], PBT_BEST, PBT_METHOD, GIVEN["autotune"], GIVEN["fixed"],
            *(b.name for b in LIMITED_BASELINES))
 """the confirmation methods in the order of the paper's legend, with PBT's best schedule replayed and its
@@ -74,7 +68,7 @@ class Band:
             mean, std = np.asarray(self.mean), np.asarray(self.std)
             return mean, mean - std, mean + std
         logs = np.log(np.asarray(self.values, dtype=float))
-        centre, spread = logs.mean(axis=0), _sample_std(logs)
+        centre, spread = logs.mean(axis=0), sample_std(logs)
         return np.exp(centre), np.exp(centre - spread), np.exp(centre + spread)
 
 
@@ -144,15 +138,6 @@ class ScheduleFigure:
     title: str
     panels: tuple[SchedulePanel, ...]
     source: Source
-
-
-@dataclass(frozen=True)
-class Stat:
-    mean: float
-    std: float
-    """ddof 1"""
-    values: tuple[float, ...] = ()
-    """the runs' values behind the mean, in the order of their row's runs"""
 
 
 @dataclass(frozen=True)
@@ -268,18 +253,13 @@ class ParetoFigure:
 
 # --- helpers ---------------------------------------------------------------------------------------
 
-def _sample_std(values: np.ndarray) -> np.ndarray:
-    """The std over runs (axis 0), ddof 1; nan for a single run, which has no spread to estimate."""
-    return values.std(axis=0, ddof=1) if len(values) > 1 else np.full(values.shape[1:], np.nan)
-
-
 def band(key: str, runs: list[Run], quantity: str) -> Band:
     """Mean and std of `quantity` over `runs`, epoch by epoch, over the epochs every run has."""
     values = [r.series[quantity] for r in runs]
     length = min(len(v) for v in values)
     stack = np.asarray([v[:length] for v in values], dtype=float)
     return Band(key, tuple(int(e) for e in runs[0].series["epoch"][:length]), tuple(stack.mean(axis=0).tolist()),
-                tuple(_sample_std(stack).tolist()), len(runs), tuple(map(tuple, stack.tolist())),
+                tuple(sample_std(stack).tolist()), len(runs), tuple(map(tuple, stack.tolist())),
                 tuple(r.seed for r in runs))
 
 
@@ -292,26 +272,6 @@ def by_method(runs: tuple[Run, ...]) -> dict[str, list[Run]]:
     return {m: groups[m] for m in order}
 
 
-def _env_order(envs) -> list[str]:
-    return [e for e in PAPER_ENVS if e in envs] + sorted(set(envs) - set(PAPER_ENVS))
-
-
-def objectives(ref: StudyRef) -> tuple[str, ...]:
-    """What a harness study minimises (a plan stored before multi-objective studies: the distance)."""
-    return tuple(ref.plan.get("objectives", DISTANCE_ONLY))
-
-
-def harness_studies(catalog: Catalog, profile: str, kind: str, curricula: bool,
-                     multi: bool = False) -> dict[str, list[StudyRef]]:
-    """Harness studies of `kind` at `profile` by env: the static envs, or the curricula; single-objective
-    ones, or with `multi` the multi-objective ones."""
-    found: dict[str, list[StudyRef]] = {}
-    for ref in catalog.select(lambda s: s.plan is not None and s.plan["kind"] == kind and s.plan["profile"] == profile):
-        if (ref.plan["env"] in CURRICULA) == curricula and (len(objectives(ref)) > 1) == multi:
-            found.setdefault(ref.plan["env"], []).append(ref)
-    return {env: found[env] for env in _env_order(found)}
-
-
 def _with_series(runs: tuple[Run, ...], quantities: tuple[str, ...]) -> tuple[Run, ...]:
     return tuple(r for r in runs if all(q in r.series and r.series[q] for q in ("epoch", *quantities)))
 
@@ -320,16 +280,16 @@ def _confirm_runs(catalog: Catalog, profile: str,
                   quantities: tuple[str, ...]) -> tuple[dict[str, tuple[tuple[StudyRef, ...], tuple[Run, ...]]], list[str]]:
     """COMPLETE runs with `quantities` of every static env's confirm study, with the members of its PBT
     study where there is one (a third method), and notes on the empty ones."""
-    studies = harness_studies(catalog, profile, "confirm", False)
+    studies = catalog.harness_studies(profile, "confirm", False)
     if not studies:
         raise MissingData(f"no confirmation study (`<env>-confirm-{profile}`) in the DBs; run "
                           f"`rig-autotune study --env ENV --profile {profile}`, then "
                           f"`rig-autotune confirm --env ENV --profile {profile}`")
-    pbt = harness_studies(catalog, profile, "pbt", False)
+    pbt = catalog.harness_studies(profile, "pbt", False)
     found, notes = {}, []
     for env, refs in studies.items():
         env_refs = (refs[0], *pbt.get(env, ())[:1])
-        runs = tuple(run for ref in env_refs for run in _with_series(complete_runs(ref), quantities))
+        runs = tuple(run for ref in env_refs for run in _with_series(ref.complete, quantities))
         if runs:
             found[env] = (env_refs, runs)
         else:
@@ -345,12 +305,6 @@ def _found_refs(found: dict) -> list[StudyRef]:
 
 def _source(profile: str, refs, notes=()) -> Source:
     return Source(profile, tuple((r.db, r.name) for r in refs), tuple(notes))
-
-
-def is_robot(env: str) -> bool:
-    """Whether an env's positions are a robot's end effector (metres)."""
-    stages = [name for _, name in CURRICULA.get(env, ((0, env),))]
-    return all(name in ENV_IDS and gym.spec(ENV_IDS[name]).entry_point.startswith("rig.envs.robot") for name in stages)
 
 
 # --- E2: comparison, counts, totals, selected values -------------------------------------------------
@@ -387,11 +341,6 @@ def gather_counts(catalog: Catalog, profile: str) -> BandFigure:
                       source=_source(profile, _found_refs(found), notes))
 
 
-def _stat(values) -> Stat:
-    values = np.asarray(values, dtype=float)
-    return Stat(float(values.mean()), float(_sample_std(values)), tuple(values.tolist()))
-
-
 def gather_totals(catalog: Catalog, profile: str) -> TotalsTable:
     """The totals of every confirmation method: env steps, gradient updates, buffer capacity, occupancy and whether
     the capacity bound, CPU."""
@@ -399,13 +348,13 @@ def gather_totals(catalog: Catalog, profile: str) -> TotalsTable:
     rows = []
     for env, (_, runs) in found.items():
         for method, group in by_method(tuple(r for r in runs if r.cost)).items():
-            cost = lambda key: _stat([r.cost[key] for r in group])  # noqa: E731
+            cost = lambda key: Stat.of([getattr(r.cost, key) for r in group])  # noqa: E731
             binding = [np.mean(np.asarray(r.series["buffer_size"])
-                               < r.attrs["config"]["warmup_steps"] + np.asarray(r.series["env_steps"])) for r in group]
+                               < r.config["warmup_steps"] + np.asarray(r.series["env_steps"])) for r in group]
             rows.append(TotalsRow(env, method, len(group), cost("env_steps"), cost("grad_updates"),
-                                  _stat([np.mean(r.series["n_b"]) for r in group]),
-                                  cost("peak_buffer_transitions"), cost("mean_buffer_transitions"), _stat(binding),
-                                  cost("cpu_s"), _stat([r.value for r in group]), tuple(r.seed for r in group)))
+                                  Stat.of([np.mean(r.series["n_b"]) for r in group]),
+                                  cost("peak_buffer_transitions"), cost("mean_buffer_transitions"), Stat.of(binding),
+                                  cost("cpu_s"), Stat.of([r.value for r in group]), tuple(r.seed for r in group)))
     if not rows:
         raise MissingData("the confirmation runs carry no cost totals")
     return TotalsTable(tuple(rows), _source(profile, _found_refs(found), notes))
@@ -414,18 +363,18 @@ def gather_totals(catalog: Catalog, profile: str) -> TotalsTable:
 def gather_schedules(catalog: Catalog, profile: str) -> ScheduleFigure:
     """The counts PBT's members used over the epochs (exploit and explore change them) beside the ones
     auto-tuning's confirmation runs used (the rule changes them), one row of three panels per env."""
-    studies = harness_studies(catalog, profile, "pbt", False)
+    studies = catalog.harness_studies(profile, "pbt", False)
     keys = tuple(k for k, _, _ in COUNT_SERIES)
     panels, refs, notes = [], [], []
     for env, pbt_refs in studies.items():
-        members = _with_series(complete_runs(pbt_refs[0]), keys)
+        members = _with_series(pbt_refs[0].complete, keys)
         if not members:
             notes.append(f"{env}: `{pbt_refs[0].name}` has no COMPLETE member yet")
             continue
         refs.append(pbt_refs[0])
-        confirm = harness_studies(catalog, profile, "confirm", False).get(env, ())[:1]
+        confirm = catalog.harness_studies(profile, "confirm", False).get(env, ())[:1]
         refs += confirm
-        autotune = [r for r in _with_series(complete_runs(confirm[0]), keys) if r.method in
+        autotune = [r for r in _with_series(confirm[0].complete, keys) if r.method in
                     (OPTUNA_BEST["autotune"], GIVEN["autotune"])] if confirm else []
         if not autotune:
             notes.append(f"{env}: no auto-tuning confirmation run to draw beside PBT")
@@ -450,7 +399,7 @@ def _paper(env: str) -> PaperResult | None:
 
 def gather_selected(catalog: Catalog, profile: str) -> SelectedTable:
     """The best trial of each env's two TPE studies, next to the paper's values."""
-    studies = harness_studies(catalog, profile, "tpe", False)
+    studies = catalog.harness_studies(profile, "tpe", False)
     if not studies:
         raise MissingData(f"no TPE study (`<env>-fixed-{profile}`, `<env>-autotune-{profile}`) in the DBs; "
                           f"run `rig-autotune study --env ENV --profile {profile}`")
@@ -459,20 +408,19 @@ def gather_selected(catalog: Catalog, profile: str) -> SelectedTable:
         best = {}
         for ref in env_refs:
             refs.append(ref)
-            runs = complete_runs(ref)
+            runs = ref.complete
             if runs:
                 top = min(runs, key=lambda r: r.value)
-                best[ref.plan["mode"]] = Best(ref.name, len(runs), pruned_count(ref), ref.plan["budget"],
-                                              dict(top.params), top.value)
+                best[ref.plan.mode] = Best(ref.name, len(runs), ref.pruned, ref.plan.budget, dict(top.params), top.value)
         rows.append(SelectedRow(env, best.get("fixed"), best.get("autotune"), _paper(env)))
     return SelectedTable(tuple(rows), _source(profile, refs))
 
 
 def gather_tpe_studies(catalog: Catalog, profile: str) -> tuple[StudyRef, ...]:
     """The TPE studies whose history and importances Optuna plots, each with a COMPLETE trial."""
-    refs = [ref for refs in harness_studies(catalog, profile, "tpe", False).values() for ref in refs]
-    refs += [ref for refs in harness_studies(catalog, profile, "tpe", True).values() for ref in refs]
-    with_trials = tuple(ref for ref in refs if complete_runs(ref))
+    refs = [ref for refs in catalog.harness_studies(profile, "tpe", False).values() for ref in refs]
+    refs += [ref for refs in catalog.harness_studies(profile, "tpe", True).values() for ref in refs]
+    with_trials = tuple(ref for ref in refs if ref.complete)
     if not with_trials:
         raise MissingData(f"no TPE study with a COMPLETE trial at profile {profile}; "
                           f"run `rig-autotune study --env ENV --profile {profile}`")
@@ -500,7 +448,7 @@ def cost_axis(objective: str, profile: str) -> str:
 def gather_pareto(catalog: Catalog, profile: str) -> ParetoFigure:
     """The Pareto fronts of each env's multi-objective studies (fixed counts and auto-tuning, one panel
     per env and cost objective), with the confirmation methods' mean distance and cost as points."""
-    studies = harness_studies(catalog, profile, "tpe", False, multi=True)
+    studies = catalog.harness_studies(profile, "tpe", False, multi=True)
     if not studies:
         raise MissingData(f"no multi-objective study (`<env>-fixed-mo-cost-{profile}`) in the DBs; run "
                           f"`rig-autotune study --env ENV --profile {profile} --objectives distance,cost`")
@@ -510,13 +458,13 @@ def gather_pareto(catalog: Catalog, profile: str) -> ParetoFigure:
         confirms, notes = {}, [f"no confirmation runs drawn as points: {error}"]
     panels, refs = [], []
     for env, env_refs in studies.items():
-        for objective in dict.fromkeys(objectives(ref)[1] for ref in env_refs):
+        for objective in dict.fromkeys(ref.plan.objectives[1] for ref in env_refs):
             fronts = []
-            for ref in (r for r in env_refs if objectives(r)[1] == objective):
+            for ref in (r for r in env_refs if r.plan.objectives[1] == objective):
                 refs.append(ref)
-                points = tuple(Point(r.number, r.values[0], r.values[1], dict(r.params)) for r in complete_runs(ref))
+                points = tuple(Point(r.number, r.values[0], r.values[1], dict(r.params)) for r in ref.complete)
                 if points:
-                    fronts.append(Front(TPE_METHODS[ref.plan["mode"]], ref.name, ref.plan["budget"], points,
+                    fronts.append(Front(TPE_METHODS[ref.plan.mode], ref.name, ref.plan.budget, points,
                                         non_dominated(points)))
                 else:
                     notes.append(f"`{ref.name}` has no COMPLETE trial yet")
@@ -526,12 +474,12 @@ def gather_pareto(catalog: Catalog, profile: str) -> ParetoFigure:
             if env in confirms:
                 confirm_refs, runs = confirms[env]  # with the PBT study's members, a third method's point
                 refs.extend(confirm_refs)
-                markers = tuple(Marker(m, len(rs), _stat([r.value for r in rs]),
-                                       _stat([cost_value(objective, r.cost, profile) for r in rs]))
+                markers = tuple(Marker(m, len(rs), Stat.of([r.value for r in rs]),
+                                       Stat.of([r.cost.objective(objective, profile) for r in rs]))
                                 for m, rs in by_method(tuple(r for r in runs if r.cost)).items())
             panels.append(ParetoPanel(env, objective, cost_axis(objective, profile),
                                       f"{OBJECTIVES['distance']}, lower is better\n(mean eval image distance, last "
-                                      f"{env_refs[0].plan['objective_epochs']} epochs;\n{DISTANCE_UNITS})",
+                                      f"{env_refs[0].plan.objective_epochs} epochs;\n{DISTANCE_UNITS})",
                                       tuple(fronts), markers))
     if not panels:
         raise MissingData("; ".join(notes))
@@ -549,19 +497,19 @@ def coverage_epochs(epochs: int) -> tuple[int, ...]:
 
 def gather_coverage(catalog: Catalog, profile: str, env: str) -> CoverageFigure:
     """Paper Fig. coverage: each method's eval trajectories at two epochs, from its lowest-seed run."""
-    studies = harness_studies(catalog, profile, "confirm", env in CURRICULA).get(env)
+    studies = catalog.harness_studies(profile, "confirm", env in CURRICULA).get(env)
     if not studies:
         raise MissingData(f"no confirmation study `{env}-confirm-{profile}` in the DBs; "
                           f"run `rig-autotune confirm --env {env} --profile {profile}`")
     ref = studies[0]
-    runs = [r for r in complete_runs(ref) if r.trajectories_artifact]
+    runs = [r for r in ref.complete if r.trajectories_artifact]
     if not runs:
         raise MissingData(f"`{ref.name}` has no COMPLETE run with a trajectories artifact")
     first = {m: min(rs, key=lambda r: r.seed) for m, rs in by_method(tuple(runs)).items()}
     arrays, notes = {}, []
     for method, run in first.items():
         try:
-            arrays[method] = (run, load_trajectories(ref, run.trajectories_artifact))
+            arrays[method] = (run, ref.trajectories(run.trajectories_artifact))
         except ValueError as error:
             notes.append(f"{method}: {error}")
     if not arrays:
@@ -569,12 +517,12 @@ def gather_coverage(catalog: Catalog, profile: str, env: str) -> CoverageFigure:
     epochs = coverage_epochs(min(len(a["epoch"]) for _, a in arrays.values()))
     cells = tuple(Paths(m, e, run.seed, a["positions"][e], a["goal_positions"][e])
                   for e in epochs for m, (run, a) in arrays.items())
-    return CoverageFigure(env, epochs, cells, tuple(arrays), is_robot(env), _source(profile, [ref], notes))
+    return CoverageFigure(env, epochs, cells, tuple(arrays), env_kind(env) == "robot", _source(profile, [ref], notes))
 
 
 def coverage_envs(catalog: Catalog, profile: str) -> tuple[str, ...]:
     """The static envs with a confirmation study at `profile`, push (the paper's) first."""
-    return tuple(harness_studies(catalog, profile, "confirm", False))
+    return tuple(catalog.harness_studies(profile, "confirm", False))
 
 
 # --- E4: curricula ---------------------------------------------------------------------------------
@@ -583,13 +531,13 @@ def gather_curriculum(catalog: Catalog, profile: str, curriculum: str) -> BandFi
     """Paper Fig. curriculum: N_e (= N_theta under auto-tuning), N_b and the eval image distance over
     the epochs of a curriculum's confirmation runs, with its env switches marked."""
     quantities = ("env", "n_e", "n_b", "image_distance")
-    studies = harness_studies(catalog, profile, "confirm", True).get(curriculum)
+    studies = catalog.harness_studies(profile, "confirm", True).get(curriculum)
     if not studies:
         raise MissingData(f"no confirmation study `{curriculum}-confirm-{profile}` in the DBs; run "
                           f"`rig-autotune confirm --env {curriculum} --profile {profile}` (its given values "
                           f"need no TPE study)")
     ref = studies[0]
-    runs = _with_series(complete_runs(ref), quantities)
+    runs = _with_series(ref.complete, quantities)
     if not runs:
         raise MissingData(f"`{ref.name}` has no COMPLETE run yet")
     stages = runs[0].series["env"]
@@ -623,10 +571,6 @@ def robot_key(variable: str, value: float) -> str:
     return {"camera_elevation": f"elevation {value:g}°", "workspace_scale": f"workspace ×{value:g}"}[variable]
 
 
-def _elbo_studies(catalog: Catalog, profile: str, part: str) -> tuple[StudyRef, ...]:
-    return catalog.select(lambda s: s.elbo is not None and s.elbo["part"] == part and s.elbo["profile"] == profile)
-
-
 def stage_ends(classes) -> tuple[int, int, int]:
     """The epochs that end the first stage, the largest stage (all classes) and the run, from the
     number of classes per epoch."""
@@ -639,8 +583,8 @@ def gather_elbo_classes(catalog: Catalog, profile: str) -> tuple[BandFigure, ...
     """Paper Fig. explain_kl_change, one figure per dataset study: the number of classes in the data,
     and the test -beta-ELBO, KL and -log p per (beta, z) over the epochs of the class curriculum."""
     figures = []
-    for ref in _elbo_studies(catalog, profile, "classes"):
-        runs = _with_series(complete_runs(ref), ("classes", "neg_elbo", "kl", "recon"))
+    for ref in catalog.elbo_studies(profile, "classes"):
+        runs = _with_series(ref.complete, ("classes", "neg_elbo", "kl", "recon"))
         if not runs:
             continue
         groups: dict[str, list[Run]] = {}
@@ -669,10 +613,10 @@ def gather_elbo_robot(catalog: Catalog, profile: str) -> BandFigure:
     """Paper Fig. explain_elbo_on_RIG (simulated panels): test -beta-ELBO on reach goal images over the
     VAE's epochs, one curve per camera elevation and per workspace size."""
     panels, refs, notes = [], [], []
-    found = {ref.elbo["variable"]: ref for ref in _elbo_studies(catalog, profile, "robot")}
+    found = {ref.elbo["variable"]: ref for ref in catalog.elbo_studies(profile, "robot")}
     for variable in ROBOT_VARIABLES:
         ref = found.get(variable)
-        runs = _with_series(complete_runs(ref), ("neg_elbo",)) if ref else ()
+        runs = _with_series(ref.complete, ("neg_elbo",)) if ref else ()
         if not runs:
             notes.append(f"no COMPLETE run of reach with varied {variable} at profile {profile}")
             continue
@@ -758,15 +702,15 @@ def regime_runs(catalog: Catalog, profile: str) -> dict[str, RegimeRun]:
     """The elbo-regime runs at `profile` by env, each env's longest (most epochs stored)."""
     found: dict[str, RegimeRun] = {}
     for ref in catalog.select(lambda s: s.regime is not None and s.regime.get("profile") == profile):
-        for run in complete_runs(ref):
-            a, series = run.attrs, run.series
-            if found.get(a["env"]) and len(found[a["env"]].epochs) >= len(series["epoch"]):
+        for run in ref.complete:
+            env, series = run.attrs["env"], run.series
+            if found.get(env) and len(found[env].epochs) >= len(series["epoch"]):
                 continue
-            found[a["env"]] = RegimeRun(a["env"], profile, ref.name, a["xi"], a["seed"], a["planned_epochs"],
-                                        a["pretrain"]["neg_elbo"], tuple(series["epoch"]), tuple(series["neg_elbo"]),
-                                        Bounds.of(series["n_e"], a["config"]), a["cost"]["cpu_s"],
-                                        a["cost"]["peak_rss_mb"], a.get("cpu", "unknown"))
-    return {env: found[env] for env in _env_order(found)}
+            found[env] = RegimeRun(env, profile, ref.name, run.attrs["xi"], run.seed, run.attrs["planned_epochs"],
+                                   run.pretrain_neg_elbo, series["epoch"], series["neg_elbo"],
+                                   Bounds.of(series["n_e"], run.config), run.cost.cpu_s, run.cost.peak_rss_mb,
+                                   run.attrs.get("cpu", "unknown"))
+    return {env: found[env] for env in env_order(found)}
 
 
 @dataclass(frozen=True)
@@ -798,24 +742,23 @@ def gather_regime(catalog: Catalog, profile: str) -> RegimeTable:
     paper = regime_runs(catalog, "paper")
     groups: list[tuple[str, str, StudyRef, tuple[Run, ...]]] = []
     for curricula in (False, True):
-        for env, refs in harness_studies(catalog, profile, "confirm", curricula).items():
-            tuned = tuple(r for r in complete_runs(refs[0]) if r.attrs.get("mode") == "autotune")
+        for env, refs in catalog.harness_studies(profile, "confirm", curricula).items():
+            tuned = tuple(r for r in refs[0].complete if r.mode == "autotune")
             groups += [(env, method, refs[0], tuple(runs)) for method, runs in by_method(tuned).items()]
     for multi in (False, True):
-        for env, refs in harness_studies(catalog, profile, "tpe", False, multi).items():
-            groups += [(env, TPE_METHODS["autotune"], ref, complete_runs(ref)) for ref in refs
-                       if ref.plan["mode"] == "autotune"]
+        for env, refs in catalog.harness_studies(profile, "tpe", False, multi).items():
+            groups += [(env, TPE_METHODS["autotune"], ref, ref.complete) for ref in refs if ref.plan.mode == "autotune"]
     order = {env: i for i, env in enumerate(dict.fromkeys(env for env, *_ in groups))}
     rows, refs = [], []
     for env, method, ref, runs in sorted(groups, key=lambda g: order[g[0]]):  # stable: confirmation first
-        runs = tuple(r for r in _with_series(runs, ("n_e",)) if "config" in r.attrs)
+        runs = tuple(r for r in _with_series(runs, ("n_e",)) if r.config is not None)
         if not runs:
             continue
         refs.append(ref)
-        pretrained = [r.attrs["pretrain"]["neg_elbo"] for r in runs if "pretrain" in r.attrs]
+        pretrained = [r.pretrain_neg_elbo for r in runs if r.pretrain_neg_elbo is not None]
         rows.append(RegimeRow(env, method, ref.name, len(runs),
-                              sum((Bounds.of(r.series["n_e"], r.attrs["config"]) for r in runs), Bounds(0, 0, 0)),
-                              _stat(pretrained) if pretrained else None,
+                              sum((Bounds.of(r.series["n_e"], r.config) for r in runs), Bounds(0, 0, 0)),
+                              Stat.of(pretrained) if pretrained else None,
                               paper[env].pretrain if env in paper else None))
     if not rows:
         raise MissingData(f"no auto-tuned run at profile {profile} (a confirmation study's, or a TPE study's over "
@@ -860,7 +803,7 @@ def gather_elbo_regime(catalog: Catalog, profile: str) -> RegimeComparison:
         raise MissingData(f"no elbo-regime study (`elbo-regime-paper`, `elbo-regime-{profile}`) in the DBs; run "
                           f"`python -m experiments.elbo_regime --profile paper` and `--profile {profile}`")
     envs = []
-    for env in _env_order(set(paper) | set(own)):
+    for env in env_order(set(paper) | set(own)):
         p, o = paper.get(env), own.get(env)
         points = [("after pretraining", 0.0, p and p.pretrain)] + ([
             (f"paper epoch {e} ({(e + 1) / p.planned_epochs:.0%})", (e + 1) / p.planned_epochs, l)

@@ -25,12 +25,12 @@ from harness.objective import run_trial
 from harness.pbt import PARAMS
 from harness.plan import PLAN_ATTR, StudyPlan
 from harness.prepare import prepare_tpe
+from harness.records import open_catalog
 from harness.storage import resolve
 from rig import precision
 from rig.config import TrainConfig, make_config
 from rig.device import cpu_name
 from rig_autotune.cli import main as cli_main
-from reports.catalog import load_trajectories, open_catalog
 from rig.trainer import NonFiniteLossError
 from studies import load
 from studyrun import (COMMAND, ROOT, alive, assert_each_interrupted_trial_requeued_once, children, cli, harness_files,
@@ -447,7 +447,7 @@ def test_the_smoke_study_on_postgresql(postgres_url, tmp_path):
     catalog = open_catalog([], [postgres_url])
     [ref] = catalog.studies
     assert catalog.read == (postgres_url,) and ref.artifacts == tmp_path / "artifacts"
-    assert load_trajectories(ref, trials[0].user_attrs["trajectories_artifact"])["positions"].shape[0] == SMOKE.epochs
+    assert ref.trajectories(trials[0].user_attrs["trajectories_artifact"])["positions"].shape[0] == SMOKE.epochs
     report = subprocess.run([sys.executable, "-m", "reports", "--profile", "smoke", "--out", tmp_path / "report"],
                             capture_output=True, text=True, cwd=ROOT, env=storage_env(postgres_url), timeout=300)
     assert report.returncode == 0, report.stderr[-2000:]

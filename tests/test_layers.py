@@ -1,6 +1,6 @@
 """The packages import only downward: rig <- harness <- studies <- reports, experiments <- rig_autotune
 (the command line), so that the trainer never depends on the harness and nothing on the command line.
-The harness gets the study definitions handed down by the layer above; it never imports studies/."""
+Each rule below names what a package must not import, and why."""
 
 import ast
 from pathlib import Path
@@ -8,9 +8,19 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-ABOVE = {"rig": {"harness", "studies", "reports", "experiments", "rig_autotune"},
-         "harness": {"studies", "reports", "experiments", "rig_autotune"},
-         "reports": {"rig_autotune"}, "experiments": {"rig_autotune"}, "studies": {"rig_autotune"}}
+RULES = {
+    "rig": ({"harness", "studies", "reports", "experiments", "rig_autotune"},
+            "the trainer knows nothing of Optuna, the studies or what reads its results"),
+    "harness": ({"studies", "reports", "experiments", "rig_autotune"},
+                "the harness gets study definitions handed down by the commands, and its records serve the readers "
+                "above it"),
+    "studies": ({"reports", "experiments", "rig_autotune"}, "a definition is data for the commands"),
+    "reports": ({"experiments", "rig_autotune"},
+                "the reports read the storages through harness.records, never an experiment's code"),
+    "experiments": ({"reports", "rig_autotune"},
+                    "an experiment reads other studies through harness.records, never through the reports"),
+}
+"""package: (what it must not import, why)"""
 
 
 def imported_packages(source: str) -> set[str]:
@@ -38,8 +48,9 @@ def test_every_kind_of_import_is_seen():
     assert imported_packages(source) == {"studies", "importlib", "reports", "experiments", "rig_autotune"}
 
 
-@pytest.mark.parametrize("package", sorted(ABOVE))
+@pytest.mark.parametrize("package", sorted(RULES))
 def test_a_package_imports_nothing_above_it(package):
-    upward = {str(path.relative_to(ROOT)): sorted(imported_packages(path.read_text()) & ABOVE[package])
+    forbidden, why = RULES[package]
+    upward = {str(path.relative_to(ROOT)): sorted(imported_packages(path.read_text()) & forbidden)
               for path in sorted((ROOT / package).rglob("*.py"))}
-    assert {path: names for path, names in upward.items() if names} == {}
+    assert {path: names for path, names in upward.items() if names} == {}, why

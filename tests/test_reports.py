@@ -26,13 +26,13 @@ from harness import pbt
 from harness.definition import LIMITED_BASELINES, Counts, scaled_counts
 from harness.plan import PLAN_ATTR, StudyPlan
 from harness.prepare import prepare_confirm, prepare_tpe
+from harness.records import open_catalog
 from harness.storage import resolve
 from harness.worker import work
 from reports import gather
 from reports.build import build, claims_section
 from reports.claims import (INCONCLUSIVE, NO_DATA, NOT_REPRODUCED, PARTLY, REPRODUCED, gather_claims,
                             gather_claims_change)
-from reports.catalog import complete_runs, open_catalog, pruned_count
 from reports.draw import draw_bands, draw_coverage, draw_history, draw_importances, draw_pareto, draw_schedules
 from reports.style import label
 from rig import checkpoint as checkpoints
@@ -680,7 +680,7 @@ def test_pruned_trials_are_in_no_curve_and_the_report_counts_them(tmp_path):
         study.add_trial(optuna.create_trial(state=state, value=value, params={"xi": 0.5}, distributions={"xi": xi},
                                             intermediate_values={0: 3.0, 1: 2.0}, user_attrs={"series": series}))
     [ref] = open_catalog([str(db)]).studies
-    assert [run.number for run in complete_runs(ref)] == [0] and pruned_count(ref) == 1
+    assert [run.number for run in ref.complete] == [0] and ref.pruned == 1
     [row] = gather.gather_selected(open_catalog([str(db)]), PROFILE).rows
     assert (row.autotune.complete, row.autotune.pruned, row.autotune.budget) == (1, 1, 2)
     sections = {s.title: s.text for s in build([str(db)], PROFILE, tmp_path)}

@@ -17,9 +17,9 @@ from optuna.trial import TrialState
 from experiments import elbo_diversity as e1, elbo_regime
 from harness.definition import LIMITED_BASELINES
 from harness.plan import PLAN_ATTR, StudyPlan, study_name
+from harness.records import open_catalog
 from reports import gather
 from reports.build import build
-from reports.catalog import open_catalog
 from reports.claims import INCONCLUSIVE, NOT_REPRODUCED, PARTLY, REPRODUCED, gather_claims
 from rig.config import make_config
 from rig.envs import CURRICULA
