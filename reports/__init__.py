@@ -2,7 +2,8 @@
 nothing else: `python -m reports` (`make report`) writes figures/*.png|pdf and REPORT.md (in the current
 folder, or --out).
 
-`catalog` opens the DBs and reads a study's runs; `gather` has one pure function per figure or table,
-from the storage to a frozen dataclass; `draw` turns that into a matplotlib figure; `style` labels and
-colours the curves; `build` writes the files and REPORT.md, a note wherever data is missing.
+The DBs are read through harness.records. `figures/` holds one module per figure or table (its data, its pure
+gather, its draw, its section; `figures.FIGURES` lists them), `claims/` one module per claim (`claims.CLAIMS`);
+`common` the curves they share, `draw` the shared band drawer, `style` the curves' labels and colours,
+`markdown` REPORT.md's parts, `build` the files and REPORT.md, a note wherever data is missing.
 """

@@ -18,9 +18,10 @@ from experiments import elbo_diversity as e1, elbo_regime
 from harness.definition import LIMITED_BASELINES
 from harness.plan import PLAN_ATTR, StudyPlan, study_name
 from harness.records import open_catalog
-from reports import gather
 from reports.build import build
 from reports.claims import INCONCLUSIVE, NOT_REPRODUCED, PARTLY, REPRODUCED, gather_claims
+from reports.figures.elbo_regime import RegimeStage, gather_elbo_regime
+from reports.figures.regime import Bounds, gather_regime
 from rig.config import make_config
 from rig.envs import CURRICULA
 from studies import load
@@ -264,29 +265,29 @@ def test_c4_flags_a_capacity_only_where_no_buffer_dropped_a_transition(claims):
 
 def test_the_regime_table_counts_the_epochs_at_a_bound_after_the_first(dbs):
     catalog = open_catalog([str(dbs["refuted"])])
-    rows = {(r.env, r.method): r for r in gather.gather_regime(catalog, PROFILE).rows}
+    rows = {(r.env, r.method): r for r in gather_regime(catalog, PROFILE).rows}
     assert list(rows) == [("push", "optuna-best-xi"), ("nav-curriculum", "given-xi")]  # the auto-tuned methods only
     push = rows["push", "optuna-best-xi"]
-    assert (push.runs, push.bounds) == (10, gather.Bounds(floor=0, cap=50, epochs=50))  # 10 runs x 5 tuned epochs
+    assert (push.runs, push.bounds) == (10, Bounds(floor=0, cap=50, epochs=50))  # 10 runs x 5 tuned epochs
     assert push.bounds.share == 1.0 and push.study == "push-confirm-quick"
     assert push.pretrain.mean == pytest.approx(1004.5) and push.pretrain.values == tuple(1000.0 + i for i in range(10))
     assert push.paper_pretrain == 4000.0  # the paper profile's elbo-regime run of push
     assert rows["nav-curriculum", "given-xi"].paper_pretrain is None
     holds = open_catalog([str(dbs["holds"])])
-    assert gather.gather_regime(holds, PROFILE).rows[0].bounds.share == 0.0
+    assert gather_regime(holds, PROFILE).rows[0].bounds.share == 0.0
 
 
 def test_the_regime_comparison_interpolates_this_profiles_l_at_the_paper_runs_fractions(dbs):
-    data = gather.gather_elbo_regime(open_catalog([str(dbs["holds"])]), PROFILE)
+    data = gather_elbo_regime(open_catalog([str(dbs["holds"])]), PROFILE)
     push, nowall = data.envs
     assert (push.env, nowall.env) == ("push", "nowall") and nowall.paper is None
-    assert nowall.stages == (gather.RegimeStage("after pretraining", 0.0, None, 9000.0),)
+    assert nowall.stages == (RegimeStage("after pretraining", 0.0, None, 9000.0),)
     assert len(push.own.epochs) == 3  # the longer of push's two quick runs
     assert [(s.name, s.fraction, s.paper) for s in push.stages] == [
         ("after pretraining", 0.0, 4000.0), ("paper epoch 0 (2%)", 0.02, 3000.0), ("paper epoch 1 (4%)", 0.04, 2500.0)]
     # quick's points: 10,000 at 0, 7,000 at 1/15; at 0.02 that is 10,000 - 3,000 x 0.3
     assert [s.own for s in push.stages] == pytest.approx([10000.0, 9100.0, 8200.0])
-    assert push.own.bounds == gather.Bounds(floor=0, cap=1, epochs=2) and push.paper.bounds.share == 0.0
+    assert push.own.bounds == Bounds(floor=0, cap=1, epochs=2) and push.paper.bounds.share == 0.0
     assert push.own.l_at(0.5) is None  # past the 3 epochs of 15 it stored
     assert data.source.notes == ("no run at profile paper of nowall",)
 
