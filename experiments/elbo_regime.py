@@ -29,9 +29,10 @@ from optuna.trial import TrialState
 
 import studies
 from harness.args import OneLineParser, fail, positive
+from harness.helptext import add_profile
 from harness.records import ELBO_REGIME_ATTR as STUDY_ATTR
 from harness.storage import resolve
-from rig.config import PROFILES, make_config
+from rig.config import make_config
 from rig.device import cpu_name
 
 ENVS = ("nowall", "multiwall", "push", "multipush")
@@ -88,7 +89,7 @@ def run(profile: str, env: str, epochs: int, runs: Path, url: str) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     parser = OneLineParser(prog="python -m experiments.elbo_regime", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="the profile to run (default: quick)")
+    add_profile(parser, "the profile to run")
     parser.add_argument("--envs", nargs="+", choices=ENVS, default=list(ENVS), help="envs to run (default: all four)")
     parser.add_argument("--epochs", type=positive, help="epochs to have stored per run (default: the profile's)")
     parser.add_argument("--db", default=str(DEFAULT_DB), help=f"SQLite database of the results (default: {DEFAULT_DB})")

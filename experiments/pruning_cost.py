@@ -22,8 +22,8 @@ from optuna.trial import TrialState
 
 from harness.args import OneLineParser, fail
 from harness.definition import OPTUNA_BEST
+from harness.helptext import add_profile
 from harness.records import Catalog, Stat, open_catalog
-from rig.config import PROFILES
 
 
 @dataclass(frozen=True)
@@ -113,7 +113,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = OneLineParser(prog="python -m experiments.pruning_cost", description=__doc__.splitlines()[0])
     parser.add_argument("--db", nargs="+", required=True, help="SQLite files, e.g. an unpruned and a pruned study's")
     parser.add_argument("--env", default="nowall", help="the env whose TPE studies are compared (default: nowall)")
-    parser.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="(default: quick)")
+    add_profile(parser, "the profile of the studies compared")
     args = parser.parse_args(argv)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     catalogs = tuple(open_catalog([db]) for db in args.db)

@@ -81,7 +81,7 @@ class StudyDefinition:
     xi: tuple[float, float] = (0.1, 2.0)
     """autotune-mode search range of xi (log scale; the same at every profile: the rule scales its counts)"""
     trials: int = 40
-    """COMPLETE trials per TPE study (the CLI's --trials overrides)"""
+    """trials per TPE study, COMPLETE and PRUNED ones together"""
     epochs: int = 50
     """training epochs in the paper's units (the profile scales them)"""
     objective_epochs: int = 3

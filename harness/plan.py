@@ -56,21 +56,20 @@ class StudyPlan:
     xi: tuple[float, float]
     """search range of xi"""
     heartbeat_s: int
-    """heartbeat interval of running trials; a trial silent for 3x this long is failed and retried"""
+    """seconds between a running trial's heartbeats; a trial silent for 3x as long is failed and retried"""
     objectives: tuple[str, ...] = DISTANCE_ONLY
     """what the trials minimise (harness.choices.OBJECTIVES), the image distance first; more than one:
     a multi-objective study, whose best trials are a Pareto front"""
     vae_seed: int | None = None
     """tpe and pbt: every trial's (member's) VAE pretrains with this seed, one pretraining for the whole
     search (common random numbers: trials differ by their parameters and run seed, not by their VAE); None:
-    each run's own seed (confirmation runs, which pretrain per seed, and every plan stored before the field
-    existed)"""
+    each run's own seed (confirmation runs, which pretrain per seed)"""
     bf16: bool = False
     """every trial runs the SAC's and the VAE's hidden layers in bfloat16 (rig.precision), so every worker's
-    device must compute it natively; False (float32) in every plan stored before the field existed"""
+    device must compute it natively"""
     pruner: Pruner = "none"
-    """which pruner may stop a TPE trial after an epoch (settings: optuna_pruner); none in confirmation and PBT
-    studies, in multi-objective ones (no intermediate values) and in every plan stored before the field existed"""
+    """which pruner may stop a TPE trial after an epoch, on its image distance (settings: optuna_pruner); none in
+    confirmation, PBT and multi-objective studies (which keep no intermediate values)"""
 
     @classmethod
     def create(cls, definition: StudyDefinition, kind: Kind, mode: Mode | None, profile: str, budget: int,
@@ -117,7 +116,8 @@ class StudyPlan:
 
     @classmethod
     def from_attrs(cls, attr: dict) -> StudyPlan:
-        """The plan as `to_attr` stored it, the fields added since at the values they had before."""
+        """The plan as `to_attr` stored it. A plan stored before a field existed gets the value every study had
+        then: objectives the distance alone, vae_seed None, bf16 False (float32), pruner none."""
         values = dict(attr)
         values.setdefault("objectives", DISTANCE_ONLY)
         values.setdefault("bf16", False)

@@ -1,25 +1,11 @@
 """A worker process: claims trials of its studies one at a time until every one of them is done.
 
-Started by `rig-autotune study|confirm|worker` as `python -m harness.worker`, one process per worker,
-with the thread limits and the storage URL in its environment (OpenMP and BLAS read the limits when
-torch loads; the URL may hold a password, which a command line would show to every user).
-
-Budget: a worker starts a trial only under the storage's claim lock, and only while COMPLETE + PRUNED +
-RUNNING < budget (TPE) or while a planned run is WAITING (confirm). A worker that dies (kill -9) leaves a RUNNING
-trial whose heartbeat stops; after the grace period any worker fails it and Optuna's retry callback
-requeues it (same parameters and seed) as WAITING. Optuna takes WAITING trials by number, so in a TPE
-study the next claim takes it, in a confirmation study the claim after the planned runs that were already
-waiting (it resumes from its checkpoint whenever it comes, so no epoch is lost by the wait). A worker that died
-before the first heartbeat leaves a trial Optuna never marks stale; it is failed the same way once
-older than the grace. So the study ends with exactly its budget of COMPLETE (and PRUNED) trials, and rerunning the
-same command adds none. A worker whose parent dies (kill -9 included) stops as on Ctrl-C: its trial is
-requeued at once, and not counted among the trial's MAX_RETRIES retries, which are for dead workers. A
-worker sent SIGUSR1 (the parent's drain) finishes its running trial and then exits, taking no new one.
-
-Checkpoints: a running trial saves its whole state after every epoch to
-`<artifacts>/checkpoints/<study>/trial-<n>.pt` (n: the number of the trial first tried), so its retry
-resumes after the last epoch done instead of from the beginning; the file goes once the trial has ended
-for good, unless --keep-checkpoints.
+Started by `rig-autotune study|confirm|worker` as `python -m harness.worker`, one process per worker, with the
+thread limits and the storage URL in its environment: OpenMP and BLAS read the limits when torch loads, and a
+command line would show the URL's password to every user. A trial is claimed only under the storage's claim
+lock, within the plan's budget (harness.plan.Tally), so that a study ends with exactly its budget however its
+workers die; what happens when one does, and how a retried trial resumes from its checkpoint:
+docs/faults.md.
 """
 
 from __future__ import annotations
@@ -97,14 +83,8 @@ def join(target: StorageTarget, lock: ClaimLock, name: str) -> _Joined:
 
 
 def _sampler(seed: int) -> optuna.samplers.TPESampler:
-    """TPE, for single- and multi-objective studies alike (Optuna's TPESampler is MOTPE when a study has
-    several directions). constant_liar: a worker's sampler treats the others' running trials as bad, so
-    that parallel workers do not all try the same point. Not NSGA-II for the multi-objective studies: its
-    first generation (population_size, 50 by default) is random sampling, more trials than a 40-trial
-    budget holds, and a population small enough for a few generations within 40 trials (8: five) gives
-    its selection and crossover little to work with; Optuna's docs suggest TPESampler or GPSampler, as
-    sample efficient, below 1000 trials (NSGAIIISampler's note). MOTPE's first 10 trials are random
-    (n_startup_trials), as the single-objective studies' are."""
+    """TPE for single- and multi-objective studies alike (MOTPE with several directions; why not NSGA-II:
+    docs/beyond-the-paper.md). constant_liar: parallel workers do not all try the same point."""
     return optuna.samplers.TPESampler(seed=seed, constant_liar=True)
 
 

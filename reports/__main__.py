@@ -5,7 +5,7 @@ import os
 from pathlib import Path
 
 from harness.args import STORAGE_VAR, OneLineParser, fail
-from rig.config import PROFILES
+from harness.helptext import add_profile
 
 parser = OneLineParser(prog="python -m reports",
                        description="Every figure and table from the study DBs, into OUT/figures/ and OUT/REPORT.md.")
@@ -14,8 +14,7 @@ parser.add_argument("--db", nargs="*", help="study DBs (SQLite files; default: *
 parser.add_argument("--storage", nargs="*", default=[url for url in [os.environ.get(STORAGE_VAR)] if url],
                     help=f"storage URLs, e.g. postgresql://user:pw@host/db (default: the environment variable "
                          f"{STORAGE_VAR} if set)")
-parser.add_argument("--profile", choices=tuple(PROFILES), default="quick",
-                    help="the profile whose studies are reported (default: quick)")
+add_profile(parser, "the profile whose studies are reported")
 parser.add_argument("--before", nargs="*", default=[],
                     help="the DBs of an earlier reproduction at the same profile's name (e.g. results/quick-v1/*.db, "
                          "before the profile changed): REPORT.md then sets their claims beside these, with what "

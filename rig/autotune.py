@@ -20,7 +20,9 @@ from rig.config import TrainConfig
 
 
 @dataclass(frozen=True)
-class Counts:
+class EpochCounts:
+    """The counts one epoch runs with, in the profile's units (harness.definition.Counts holds the paper's)."""
+
     n_e: int
     """exploration env steps this epoch"""
     n_b: int
@@ -30,7 +32,7 @@ class Counts:
 
 
 def autotune_counts(neg_elbo: float, xi: float, path_length: int, bounds: tuple[int, int],
-                    buffer_bounds: tuple[int, int], count_scale: float = 1.0) -> Counts:
+                    buffer_bounds: tuple[int, int], count_scale: float = 1.0) -> EpochCounts:
     """The counts for an epoch from L = -beta-ELBO measured at the end of the one before."""
     if not math.isfinite(neg_elbo):
         raise ValueError(f"-beta-ELBO must be finite, got {neg_elbo}")
@@ -39,16 +41,16 @@ def autotune_counts(neg_elbo: float, xi: float, path_length: int, bounds: tuple[
     def clip(value: int, limits: tuple[int, int]) -> int:
         return min(max(value, limits[0]), limits[1])
 
-    return Counts(n_e=clip(1 + int(scaled), bounds), n_b=clip(int(path_length * scaled), buffer_bounds),
+    return EpochCounts(n_e=clip(1 + int(scaled), bounds), n_b=clip(int(path_length * scaled), buffer_bounds),
                   n_theta=clip(int(scaled), bounds))
 
 
-def epoch_counts(config: TrainConfig, epoch: int, previous_neg_elbo: float | None) -> Counts:
+def epoch_counts(config: TrainConfig, epoch: int, previous_neg_elbo: float | None) -> EpochCounts:
     """The counts of epoch `epoch` (from 0): fixed mode's schedule entry, or its configured counts, as
     autotune's before its first measurement."""
     if config.schedule is not None:
-        return Counts(*config.schedule[epoch])
+        return EpochCounts(*config.schedule[epoch])
     if config.mode == "fixed" or previous_neg_elbo is None:
-        return Counts(n_e=config.n_e, n_b=config.n_b, n_theta=config.n_theta)
+        return EpochCounts(n_e=config.n_e, n_b=config.n_b, n_theta=config.n_theta)
     return autotune_counts(previous_neg_elbo, config.xi, config.max_path_length, (config.n_min, config.n_max),
                            (config.n_b_min, config.n_b_max), config.count_scale)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from rig.autotune import Counts, autotune_counts
+from rig.autotune import EpochCounts, autotune_counts
 from rig.config import TrainConfig
 from rig.trainer import pretrain
 from rig.vae import ElboTerms
@@ -20,7 +20,7 @@ from rig.vae import ElboTerms
 class CalibrationRow:
     xi: float
     """the scale"""
-    counts: Counts
+    counts: EpochCounts
     """the counts the rule gives from the pretrained L"""
     clipped: bool
     """N_e (and so N_theta) sits at one of its bounds"""

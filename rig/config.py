@@ -30,11 +30,11 @@ def check_device_name(name: str) -> None:
 class TrainConfig:
     # --- run ---
     env: str = "nowall"
-    """short env name (nowall, multiwall, multicolor, ...), a curriculum, or a registered gymnasium id"""
+    """a short env name or a curriculum of rig.envs, or a registered gymnasium id with the goal-image interface"""
     mode: Mode = "autotune"
     """autotune: N_e, N_b, N_theta from xi * (-beta-ELBO); fixed: plain RIG with n_e, n_b, n_theta"""
     seed: int = 0
-    """seeds numpy, torch and the envs of the run (everything after the VAE's pretraining)"""
+    """seeds numpy, torch and the envs of the run, and the VAE's pretraining unless vae_seed is set"""
     vae_seed: int | None = None
     """seeds the VAE's weights, pretraining images and batches (None: `seed`); a search's trials share one"""
     profile: str = "paper"
@@ -199,19 +199,12 @@ def _scaled_counts(scale: float) -> dict:
     return {"count_scale": scale, **{name: round(getattr(paper, name) * scale) for name in names}}
 
 
-# A profile changes sizes and counts only. `quick` scales every count of the paper by 1/10 (N_e, N_b,
-# N_theta, their bounds, warm-up, the VAE's fine-tuning batches, and through count_scale the auto-tuned
-# counts) and shrinks the networks and batches, so that one run costs a few core-minutes. Its VAE still
-# trains enough that L is the paper profile's within 2x (SPEC 6; results/quick/REPORT.md's regime table) after
-# pretraining on every env, and through the paper runs' measured epochs but multiwall's last two (2.02 and 2.06
-# at 10% and 12% of the run): pretraining on 3,000 goal images for 100 passes is 4,300 steps, 61% of the paper's
-# 7,031 (1,000 images for 25 passes left L 2-7x the paper's, and the clips decided the rule). 200 fine-tuning
-# batches an epoch would bring those two to 1.84 and 1.87, for 20 CPU-s an epoch against 11 (seed 0, cached
-# VAE): a trial over twice the old profile's cost. A search's trials share one pretraining (StudyPlan.vae_seed),
-# so its cost hardly counts there. At that size the point still learns to reach its goals on nowall
-# (tests/test_learning.py).
-# `smoke` is a few seconds, for tests: its counts are the smallest that exercise every path, so only
-# N_e's default follows its count_scale exactly.
+# A profile changes sizes and counts only. `quick` scales every count of the paper by 1/10 (their bounds,
+# warm-up and the VAE's fine-tuning batches too, and through count_scale the auto-tuned counts) and shrinks the
+# networks and batches, so that a run costs a few core-minutes; its VAE pretrains long enough that L stays within
+# 2x of the paper profile's, so that the clips do not decide the rule (SPEC 6; the measurements and the settings
+# tried: docs/method.md#profiles). `smoke` is a few seconds, for tests: its counts are the smallest that exercise
+# every path, so only N_e's default follows its count_scale exactly.
 PROFILES: dict[str, dict] = {
     "paper": {},
     "quick": dict(

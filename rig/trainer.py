@@ -22,7 +22,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from rig.autotune import Counts, epoch_counts
+from rig.autotune import EpochCounts, epoch_counts
 from rig.buffer import LatentReplayBuffer
 from rig.checkpoint import CheckpointError, TrainerState, one_line, save
 from rig.config import TrainConfig
@@ -404,7 +404,7 @@ def _encode(vae: ConvVAE, frame: np.ndarray) -> torch.Tensor:
     return vae.encode_mean(torch.from_numpy(frame[None]))[0]
 
 
-def _update_policy(sac: SAC, buffer: LatentReplayBuffer, counts: Counts, config: TrainConfig, epoch: int) -> dict:
+def _update_policy(sac: SAC, buffer: LatentReplayBuffer, counts: EpochCounts, config: TrainConfig, epoch: int) -> dict:
     totals = torch.zeros(3, device=sac.device)  # summed where the losses are: no host sync per update
     for _ in range(counts.n_theta):
         batch = buffer.sample(config.batch_size, config.relabel_rollout, config.relabel_prior, config.reward_scale)

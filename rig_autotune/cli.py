@@ -16,8 +16,12 @@ from pathlib import Path
 
 import studies
 from harness.args import STORAGE_VAR, OneLineParser, comma_names, fail, port, positive
-from harness.choices import PRUNERS
-from rig.config import PROFILES, describe, make_config
+from harness.choices import OBJECTIVES, PRUNERS
+from harness.definition import StudyDefinition
+from harness.helptext import add_profile, field_doc, field_help
+from harness.plan import StudyPlan
+from rig.config import TrainConfig, describe, make_config
+from rig.envs import CURRICULA, ENV_IDS
 
 
 def _add_train(subparsers) -> None:
@@ -25,22 +29,18 @@ def _add_train(subparsers) -> None:
         "train", help="train one RIG-SAC run and write its folder",
         description="Train RIG-SAC once. Writes OUT/config.json, OUT/epochs.csv (a row per epoch) and "
                     "OUT/trajectories.npz (evaluation positions per epoch, episode and step).")
-    p.add_argument("--env", default="nowall",
-                   help="nowall, multiwall, multicolor, reach, push, multipush, nav-curriculum, robot-curriculum, "
-                        "or a registered gymnasium id with the goal-image interface (default: nowall)")
-    p.add_argument("--mode", choices=("autotune", "fixed"), default="autotune",
-                   help="autotune: N_e, N_b, N_theta from xi * (-beta-ELBO); fixed: plain RIG (default: autotune)")
-    p.add_argument("--xi", type=float, help="autotune scale xi (> 0; default 1.0)")
-    p.add_argument("--n-e", type=int, help="fixed: exploration steps per epoch (>= 1)")
-    p.add_argument("--n-b", type=int, help="fixed: replay-buffer capacity in transitions")
-    p.add_argument("--n-theta", type=int, help="fixed: gradient updates per epoch (>= 1)")
-    p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
-    p.add_argument("--epochs", type=int, help="override the profile's epoch count")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1; 0: torch's default)")
+    _add_env_arg(p)
+    p.add_argument("--mode", choices=("autotune", "fixed"), default="autotune", help=field_help(TrainConfig, "mode"))
+    p.add_argument("--xi", type=float, help=field_help(TrainConfig, "xi"))
+    for name in ("n_e", "n_b", "n_theta"):
+        p.add_argument(f"--{name.replace('_', '-')}", type=int, help=field_help(TrainConfig, name, "the profile's"))
+    add_profile(p)
+    p.add_argument("--epochs", type=int, help=field_help(TrainConfig, "epochs", "the profile's"))
+    p.add_argument("--seed", type=int, default=0, help=field_help(TrainConfig, "seed"))
+    p.add_argument("--threads", type=int, default=1, help=field_help(TrainConfig, "threads", 1))
     p.add_argument("--bf16", action="store_true",
-                   help="SAC's and the VAE's matrix products and convolutions in bfloat16 where the device computes "
-                        "it natively (AMX or AVX-512 BF16 CPUs, GPUs), float32 with a note elsewhere")
+                   help=f"{field_doc(TrainConfig, 'sac_bf16')}; and {field_doc(TrainConfig, 'vae_bf16')}: where the "
+                        f"device computes it natively (AMX or AVX-512 BF16 CPUs, GPUs), float32 with a note elsewhere")
     _add_elbo_args(p)
     _add_device_arg(p)
     p.add_argument("--out", type=Path, help="run folder (default: runs/ENV-MODE-PROFILE-sSEED)")
@@ -48,11 +48,16 @@ def _add_train(subparsers) -> None:
     p.set_defaults(run=_train)
 
 
+def _add_env_arg(p) -> None:
+    """--env of the commands that train: rig.envs' envs and curricula, or any registered id."""
+    p.add_argument("--env", default="nowall",
+                   help=f"{field_doc(TrainConfig, 'env')}: {', '.join([*ENV_IDS, *CURRICULA])} (default: nowall)")
+
+
 def _add_elbo_args(p) -> None:
     p.add_argument("--elbo-convention", choices=("reference", "per-image"),
-                   help="units of the -beta-ELBO: reference (the default: the reference code's batch-summed "
-                        "squared error, L ~ 10^3) or per-image (this project's earlier units, used with --beta 5)")
-    p.add_argument("--beta", type=float, help="KL weight of the -beta-ELBO (default 20, the reference's)")
+                   help=field_help(TrainConfig, "elbo_convention"))
+    p.add_argument("--beta", type=float, help=field_help(TrainConfig, "beta"))
 
 
 def _add_device_arg(p) -> None:
@@ -168,9 +173,9 @@ def _add_worker_args(p) -> None:
 
 def _add_bf16_arg(p) -> None:
     p.add_argument("--bf16", action="store_true",
-                   help="for new studies: every trial runs SAC's and the VAE's matrix products and convolutions in "
-                        "bfloat16 (AMX or AVX-512 BF16 CPUs, GPUs; refused where a worker's device lacks it). A study "
-                        "keeps the precision it was created with; a rerun names it again")
+                   help=f"for new studies: {field_doc(StudyPlan, 'bf16')} (AMX or AVX-512 BF16 CPUs, GPUs; refused "
+                        f"where a worker's device lacks it). A study keeps the precision it was created with; a rerun "
+                        f"names it again")
 
 
 def _add_study(subparsers) -> None:
@@ -181,31 +186,33 @@ def _add_study(subparsers) -> None:
     _add_study_env_arg(p)
     p.add_argument("--mode", choices=("both", "fixed", "autotune"), default="both",
                    help="which studies: fixed (N_e, N_b, N_theta), autotune (xi), or both (default)")
-    p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
+    add_profile(p)
     p.add_argument("--trials", type=positive,
-                   help="trials per study, COMPLETE and PRUNED ones together (default: the definition's, 40)")
+                   help=field_help(StudyDefinition, "trials", f"the definition's, {StudyDefinition.trials}"))
     _add_objectives_arg(p)
     _add_bf16_arg(p)
     p.add_argument("--force", action="store_true",
                    help="run a search over xi even where the clips decide most of its range at L after "
                         "pretraining (refused by default: such a search compares the bounds, not the method)")
     p.add_argument("--pruner", choices=PRUNERS, default="none",
-                   help="for new studies: none (the default: every trial runs all its epochs, so that methods compare "
-                        "at equal budgets), or Optuna's median or hyperband pruner on each epoch's image distance "
-                        "(single-objective studies only). A study keeps the pruner it was created with")
-    p.add_argument("--heartbeat", type=positive, default=30,
-                   help="seconds between a running trial's heartbeats, for new studies; a trial silent for 3x "
-                        "as long is failed and retried (default 30)")
+                   help=f"for new studies: {field_doc(StudyPlan, 'pruner')}. Default none, so that methods compare at "
+                        f"equal budgets; a study keeps the pruner it was created with")
+    _add_heartbeat_arg(p)
     _add_worker_args(p)
     _add_storage_args(p, "ENV.db")
     p.set_defaults(run=_study)
 
 
+def _add_heartbeat_arg(p) -> None:
+    p.add_argument("--heartbeat", type=positive, default=30,
+                   help=f"for new studies: {field_help(StudyPlan, 'heartbeat_s', 30)}")
+
+
 def _add_objectives_arg(p) -> None:
     p.add_argument("--objectives", default="distance",
-                   help="what the trials minimise: distance (the default: the final eval image distance), or "
-                        "distance,cost (also SAC gradient updates + env steps, in the paper's units) or distance,cpu "
-                        "(also CPU seconds): multi-objective TPE in studies of their own, <env>-<mode>-mo-<cost>-<profile>")
+                   help=f"{field_doc(StudyPlan, 'objectives')}, in studies of their own, "
+                        f"<env>-<mode>-mo-<cost>-<profile>. One of distance, distance,cost or distance,cpu "
+                        f"({'; '.join(f'{k}: {v}' for k, v in OBJECTIVES.items())}) (default: distance)")
 
 
 def _add_worker(subparsers) -> None:
@@ -227,14 +234,14 @@ def _add_confirm(subparsers) -> None:
                     "xi and each limited baseline, and run workers on it. A definition with given values (the "
                     "curricula of E4: nav-curriculum, robot-curriculum) runs those instead, with no TPE study.")
     _add_study_env_arg(p)
-    p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
+    add_profile(p)
     p.add_argument("--seeds", type=positive, help="runs per method (default: the definition's, 10)")
     p.add_argument("--methods", type=comma_names, default=(), metavar="NAMES",
                    help="only these methods, comma-separated (e.g. optuna-best-fixed,optuna-best-xi: a second study's "
                         "best values, where the baselines ran in another DB); a rerun without it adds the rest")
     _add_objectives_arg(p)
     _add_bf16_arg(p)
-    p.add_argument("--heartbeat", type=positive, default=30, help="as for study (default 30)")
+    _add_heartbeat_arg(p)
     _add_worker_args(p)
     _add_storage_args(p, "ENV.db")
     p.set_defaults(run=_confirm)
@@ -249,7 +256,7 @@ def _add_pbt(subparsers) -> None:
                     "recorded as a trial of <env>-pbt-<profile> in the same storage, for the reports. Needs Ray "
                     "Tune: pip install '.[pbt]'.")
     _add_study_env_arg(p)
-    p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
+    add_profile(p)
     p.add_argument("--population", type=positive, help="members (default: the definition's TPE trials, 40)")
     p.add_argument("--interval", type=positive, help="epochs between perturbations (default: a fifth of a run)")
     p.add_argument("--concurrent", type=positive, default=2, help="members training at once (default 2)")
@@ -421,12 +428,12 @@ def _add_calibrate(subparsers) -> None:
                     "search range's ends and the paper's value for ENV. Warns when N_e sits at a bound for more than "
                     "half of the xi search range (log scale, as TPE samples it): a study over xi would then mostly "
                     "search the bounds.")
-    p.add_argument("--env", default="nowall", help="as for train (default: nowall)")
-    p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="sizes and counts (default: quick)")
-    p.add_argument("--seed", type=int, default=0)
+    _add_env_arg(p)
+    add_profile(p)
+    p.add_argument("--seed", type=int, default=0, help=field_help(TrainConfig, "seed"))
     p.add_argument("--xi", type=float, action="append", help="an xi to show (repeatable; default: the range's ends "
                                                              "and the paper's xi for ENV)")
-    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1; 0: torch's default)")
+    p.add_argument("--threads", type=int, default=1, help=field_help(TrainConfig, "threads", 1))
     _add_elbo_args(p)
     _add_device_arg(p)
     p.set_defaults(run=_calibrate)

@@ -29,10 +29,11 @@ import studies
 from experiments import elbo_diversity
 from harness.args import OneLineParser, fail, positive
 from harness.definition import scaled_epochs
+from harness.helptext import add_profile
 from harness.launch import DRAIN_SIGNAL, clock, drain_signal
 from harness.plan import StudyPlan, Tally, study_name
 from harness.storage import resolve
-from rig.config import PROFILES, make_config
+from rig.config import make_config
 from rig.device import cpu_name
 
 E2_ENVS = ("nowall", "multiwall", "push", "multipush")
@@ -249,7 +250,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = OneLineParser(prog="python -m rig_autotune.reproduce", description=__doc__.splitlines()[0],
                            epilog="SIGTERM stops the running step, its trials requeued; SIGUSR1 lets the running step "
                                   "finish its trials and starts no other step. A rerun goes on either way.")
-    parser.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="(default: quick)")
+    add_profile(parser)
     parser.add_argument("--out", type=Path, help="results folder (default: results/PROFILE)")
     parser.add_argument("--workers", type=positive, default=4, help="worker processes of each study (default 4)")
     parser.add_argument("--envs", nargs="*", choices=E2_ENVS, default=E2_ENVS, help="E2's envs (default: all four)")

@@ -3,13 +3,13 @@ import json
 
 import pytest
 
-from rig.autotune import Counts, autotune_counts, epoch_counts
+from rig.autotune import EpochCounts, autotune_counts, epoch_counts
 from rig.config import TrainConfig, make_config
 
 
 def test_rule_values():
     # as the reference code: N_theta = int(xi * L), N_e = 1 + int(xi * L), N_b = int(l * xi * L)
-    assert autotune_counts(1000.0, 0.5, 50, (100, 6000), (100, 300_000)) == Counts(n_e=501, n_b=25_000, n_theta=500)
+    assert autotune_counts(1000.0, 0.5, 50, (100, 6000), (100, 300_000)) == EpochCounts(n_e=501, n_b=25_000, n_theta=500)
 
 
 def test_count_scale_makes_one_xi_mean_the_same_at_every_profile():
@@ -22,7 +22,7 @@ def test_count_scale_makes_one_xi_mean_the_same_at_every_profile():
 
 def test_lower_clip_leaves_n_b_below_l_times_n_e_as_the_reference():
     # xi * L = 50: N_e is clipped up to 100 but N_b stays 50 * 50 = 2500 (< l * N_e = 5000)
-    assert autotune_counts(100.0, 0.5, 50, (100, 6000), (100, 300_000)) == Counts(n_e=100, n_b=2500, n_theta=100)
+    assert autotune_counts(100.0, 0.5, 50, (100, 6000), (100, 300_000)) == EpochCounts(n_e=100, n_b=2500, n_theta=100)
 
 
 def test_quick_profile_scales_every_count_of_the_paper_by_its_count_scale():
@@ -46,12 +46,12 @@ def test_rule_rejects_nan():
 
 def test_defaults_before_first_measurement_and_fixed_mode():
     config = make_config("paper", mode="autotune", xi=0.5)
-    assert epoch_counts(config, 0, None) == Counts(n_e=3000, n_b=300_000, n_theta=3000)
-    assert epoch_counts(config, 1, 2000.0) == Counts(n_e=1001, n_b=50_000, n_theta=1000)
+    assert epoch_counts(config, 0, None) == EpochCounts(n_e=3000, n_b=300_000, n_theta=3000)
+    assert epoch_counts(config, 1, 2000.0) == EpochCounts(n_e=1001, n_b=50_000, n_theta=1000)
     quick = make_config("quick", mode="autotune", xi=0.5)
-    assert epoch_counts(quick, 1, 2000.0) == Counts(n_e=101, n_b=5000, n_theta=100)
+    assert epoch_counts(quick, 1, 2000.0) == EpochCounts(n_e=101, n_b=5000, n_theta=100)
     fixed = make_config("paper", mode="fixed", n_e=123, n_b=4567, n_theta=89)
-    assert epoch_counts(fixed, 1, 2000.0) == Counts(n_e=123, n_b=4567, n_theta=89)
+    assert epoch_counts(fixed, 1, 2000.0) == EpochCounts(n_e=123, n_b=4567, n_theta=89)
 
 
 @pytest.mark.parametrize("field,value", [("xi", 0.0), ("xi", -1.0), ("n_e", 0), ("n_theta", 0), ("n_b", 0),
@@ -69,7 +69,7 @@ def test_unknown_profile():
 def test_a_schedule_sets_every_epochs_counts_and_survives_the_trials_json():
     schedule = ((10, 100, 20), (20, 50, 10), (50, 200, 5))
     config = make_config("smoke", mode="fixed", schedule=schedule)
-    assert [epoch_counts(config, epoch, 2000.0) for epoch in range(3)] == [Counts(*counts) for counts in schedule]
+    assert [epoch_counts(config, epoch, 2000.0) for epoch in range(3)] == [EpochCounts(*counts) for counts in schedule]
     # The `config` user attribute comes back from the storage as JSON, lists for tuples.
     assert TrainConfig.from_dict(json.loads(json.dumps(dataclasses.asdict(config)))) == config
 

@@ -9,10 +9,13 @@ from pathlib import Path
 import pytest
 
 import studies
+from harness.definition import StudyDefinition
+from harness.helptext import field_docs
 from harness.launch import clock, shown_params
+from harness.plan import StudyPlan
 from harness.prepare import prepare_tpe
 from harness.storage import latest_db, local_dbs, resolve
-from rig.config import describe, make_config
+from rig.config import TrainConfig, describe, make_config
 from rig.device import cpu_name
 from rig_autotune import reproduce
 from rig_autotune.cli import main as cli_main
@@ -34,6 +37,31 @@ def test_the_envs_a_study_accepts_are_the_definitions_in_studies(capsys):
     assert ",".join(studies.ENVS) in "".join(capsys.readouterr().out.split())  # --help names the same list
     with pytest.raises(ValueError, match="defined: multipush, multiwall, nav-curriculum, nowall, push, robot-curr"):
         studies.load("reach")
+
+
+HELP_FIELDS = {
+    "train": [(TrainConfig, name) for name in ("env", "mode", "xi", "n_e", "n_b", "n_theta", "epochs", "seed",
+                                               "threads", "sac_bf16", "vae_bf16", "elbo_convention", "beta")],
+    "study": [(StudyDefinition, "trials"), *((StudyPlan, name) for name in ("objectives", "bf16", "pruner",
+                                                                              "heartbeat_s"))],
+}
+"""the config fields whose docstrings each command's --help shows, one an option"""
+
+
+@pytest.mark.parametrize("command", sorted(HELP_FIELDS))
+def test_the_help_of_an_option_is_its_config_fields_docstring(command, capsys):
+    with pytest.raises(SystemExit):
+        cli_main([command, "--help"])
+    shown = "".join(capsys.readouterr().out.split())  # argparse wraps lines, at hyphens too
+    for cls, name in HELP_FIELDS[command]:
+        assert "".join(field_docs(cls)[name].split()) in shown, (cls.__name__, name)
+    assert "(default:1.0)" in shown if command == "train" else "(default:30)" in shown  # the field's default
+
+
+def test_the_field_docstrings_are_read_from_the_source():
+    docs = field_docs(TrainConfig)
+    assert docs["xi"] == "scale of -beta-ELBO in the auto-tune rule: N = clip(xi * L * count_scale)"
+    assert set(docs) == {f for f in TrainConfig.__dataclass_fields__}  # every field has its one line
 
 
 def test_parameters_and_the_profile_are_shown_at_4_significant_digits():
