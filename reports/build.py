@@ -22,12 +22,14 @@ from reports.markdown import FORMATS, Section
 def build(dbs: list[str], profile: str, out: Path, urls: list[str] = (), before: list[str] = ()) -> list[Section]:
     """Writes out/figures/* and out/REPORT.md from SQLite files `dbs` and storage URLs `urls` (and, beside the
     claims, those of an earlier reproduction's DBs `before`); the sections written. ValueError, with nothing
-    written, if `out` cannot be written or no DB given can be read."""
+    written, if there is no DB, none given can be read, or `out` cannot be written."""
+    if not (dbs or urls):
+        raise ValueError("no study DB: none given (--db, --storage) and no *.db in the current folder")
     check_writable(out, "--out")
     catalog = open_catalog(dbs, urls)
-    if (dbs or urls) and not catalog.read:
+    if not catalog.read:
         raise ValueError(f"no DB could be read: {catalog.problems[0]}".replace("`", ""))
-    if catalog.read and profile not in catalog.profiles:
+    if profile not in catalog.profiles:
         held = ", ".join(catalog.profiles) or "none"
         raise ValueError(f"the DBs hold no study at profile {profile}; their profiles: {held} (pass --profile)")
     earlier = open_catalog(list(before)) if before else None
@@ -43,12 +45,12 @@ def build(dbs: list[str], profile: str, out: Path, urls: list[str] = (), before:
         (out / link).unlink(missing_ok=True)
     sections = claims_section(catalog, profile, out, earlier) + [s for make in FIGURES
                                                                  for s in make(catalog, profile, out)]
-    report_md.write_text(_header(catalog, bool(dbs or urls), profile) + "".join(
+    report_md.write_text(_header(catalog, profile) + "".join(
         f"\n## {s.title}\n\n{s.text}\n" for s in sections))
     return sections
 
 
-def _header(catalog: Catalog, given: bool, profile: str) -> str:
+def _header(catalog: Catalog, profile: str) -> str:
     stamp = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     lines = ["# rig-autotune: report", "",
              f"Written by `python -m reports` (`make report`) on {stamp}, at profile **{profile}**, from the "
@@ -56,8 +58,6 @@ def _header(catalog: Catalog, given: bool, profile: str) -> str:
              f"(ddof 1); "
              f"epochs count from 0; N_e, N_b, N_θ in figures are the profile's (× {count_scale(profile):.3g} of the "
              f"paper's), in tables of Optuna's choices the paper's.", ""]
-    if not given:
-        lines.append("**No study DB was given or found** (*.db here): every figure below is a note.")
     for db in catalog.read:
         names = [s.name for s in catalog.studies if s.db == db]
         lines.append(f"- `{db}`: {', '.join(f'`{n}`' for n in names) or 'no studies'}")
@@ -79,6 +79,6 @@ def main(args) -> None:
     sections = build(dbs, args.profile, args.out, urls, args.before)
     drawn = sum(len(s.files) for s in sections)
     notes = sum("**Not drawn:**" in s.text for s in sections)
-    read = ", ".join([*dbs, *map(shown_url, urls)]) or "no DB"
+    read = ", ".join([*dbs, *map(shown_url, urls)])
     print(f"wrote {args.out / 'REPORT.md'} and {drawn} figure files ({notes} sections are notes) from {read} "
           f"in {time.perf_counter() - start:.1f} s", file=sys.stderr)

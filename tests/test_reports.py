@@ -535,14 +535,22 @@ def test_missing_data_leaves_notes(dbs, tmp_path):
     tables = ("Totals", "Optuna-selected", "claims", "regime")
     notes = [s for s in sections if not s.files and not any(t in s.title for t in tables)]
     assert notes and all("**Not drawn:**" in s.text and "rig-autotune" in s.text for s in notes)
-    # no DB given: every section a note, every claim without data
+    # a DB of the curriculum alone: the other claims without data
     (tmp_path / "figures" / "mine.png").write_bytes(b"the user's")
-    claims, *sections = build([], "quick", tmp_path)
-    assert claims.text.count("**no data**") == 6 and "make reproduce PROFILE=quick" in claims.text
-    assert all(not s.files and "**Not drawn:**" in s.text for s in sections)
-    assert "No study DB was given" in (tmp_path / "REPORT.md").read_text()
+    claims, *sections = build([str(dbs["nav-curriculum"])], PROFILE, tmp_path)
+    assert claims.text.count("**no data**") == 5 and "make reproduce PROFILE=smoke" in claims.text
+    assert {s.title for s in sections if s.files} == {"Curriculum: nav-curriculum (E4)"}
     # the earlier run's figures are gone with it, and only they
-    assert [p.name for p in (tmp_path / "figures").iterdir()] == ["mine.png"]
+    assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == [
+        "curriculum-nav-curriculum.pdf", "curriculum-nav-curriculum.png", "mine.png"]
+
+
+def test_a_report_without_a_db_is_refused_in_one_line_and_writes_nothing(tmp_path):
+    with pytest.raises(ValueError, match="no study DB"):
+        build([], PROFILE, tmp_path / "out")
+    result = subprocess.run([sys.executable, "-m", "reports"], capture_output=True, text=True, cwd=tmp_path)
+    assert result.returncode == 2 and result.stderr.startswith("python -m reports: error: no study DB: "), result.stderr
+    assert result.stderr.count("\n") == 1 and list(tmp_path.iterdir()) == []
 
 
 def test_a_profile_the_dbs_do_not_hold_is_refused_naming_the_ones_they_do(dbs, tmp_path):
