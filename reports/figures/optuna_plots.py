@@ -16,6 +16,8 @@ from reports.common import DISTANCE_UNITS, MissingData
 from reports.markdown import Section, image, or_missing, save
 
 TITLE = "Optuna's history and hyperparameter importances"
+IMPORTANCE_TRIALS = 10
+"""the fewest COMPLETE trials fANOVA's importances are drawn from: a forest fitted on fewer says little"""
 
 
 def gather_tpe_studies(catalog: Catalog, profile: str) -> tuple[StudyRef, ...]:
@@ -67,11 +69,14 @@ def _write(ref: StudyRef, profile: str, out: Path) -> Section:
     note = f"- Pruned: {ref.pruned} trials, stopped early by the study's pruner (not drawn)\n" if ref.pruned else ""
     text = f"- Data: `{ref.db}`: `{ref.name}`\n- Profile: `{profile}`\n{note}\n{image(files, ref.name + ' history')}"
     params = {name for run in ref.runs for name in run.params}
-    if len(params) > 1:
+    if len(params) < 2:
+        text += f"\n\nNo importance plot: the study searches one parameter ({', '.join(params)}), whose " \
+                f"importance is 1 by construction."
+    elif len(ref.complete) < IMPORTANCE_TRIALS:
+        text += f"\n\nNo importance plot: fANOVA's importances are drawn from {IMPORTANCE_TRIALS} COMPLETE trials " \
+                f"up, and the study has {len(ref.complete)}."
+    else:
         more = save(draw_importances(study), out, f"optuna-importance-{ref.name}")
         files += more
         text += f"\n\n{image(more, ref.name + ' importances')}"
-    else:
-        text += f"\n\nNo importance plot: the study searches one parameter ({', '.join(params)}), whose " \
-                f"importance is 1 by construction."
     return Section(f"{TITLE}: {ref.name}", "No paper figure; Optuna's own plots.\n\n" + text, files)
