@@ -22,6 +22,8 @@ PANEL_SIZE = (4.6, 3.4)
 """inches per panel"""
 MIN_WIDTH = 9.0
 """inches: room for the title and a legend under a figure of one or two panels"""
+TITLE_GAP = 0.12
+"""inches at the least between the figure's title and its top panels' titles"""
 
 
 def grid(n: int, ncols: int, panel_size=PANEL_SIZE) -> tuple[Figure, np.ndarray]:
@@ -97,9 +99,17 @@ def draw_bands(data: BandFigure) -> Figure:
 def finish(fig: Figure, title: str, handles, labels) -> None:
     """The title (wrapped to the figure's width), one legend under the panels, and room for both."""
     width = fig.get_figwidth()
-    fig.suptitle(textwrap.fill(title, int(width * 11)), fontsize=11)
+    suptitle = fig.suptitle(textwrap.fill(title, int(width * 11)), fontsize=11)
     ncol = max(1, min(len(labels), int(width // 3.2)))
     rows = math.ceil(len(labels) / ncol)
     if labels:
         fig.legend(handles, labels, loc="lower center", ncol=ncol, frameon=False, fontsize=9)
     fig.tight_layout(rect=(0, (0.28 * rows + 0.1) / fig.get_figheight() if labels else 0, 1, 1))
+    # tight_layout can leave a tall grid's top panels touching the title (counts.png's rows did)
+    renderer = fig.canvas.get_renderer()
+    for ax in fig.axes:
+        ax.apply_aspect()  # an equal-aspect panel's box is where it is drawn only after this
+    tops = [ax.title.get_window_extent(renderer).y1 for ax in fig.axes if ax.get_title()]
+    short = max(tops, default=0) + TITLE_GAP * fig.dpi - suptitle.get_window_extent(renderer).y0
+    if tops and short > 0:
+        fig.subplots_adjust(top=fig.subplotpars.top - short / (fig.get_figheight() * fig.dpi))

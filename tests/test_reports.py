@@ -33,8 +33,8 @@ from reports.build import build
 from reports.claims import INCONCLUSIVE, NO_DATA, NOT_REPRODUCED, PARTLY, REPRODUCED, gather_claims
 from reports.claims.change import gather_claims_change
 from reports.claims.section import claims_section
-from reports.common import Band, MissingData
-from reports.draw import draw_bands
+from reports.common import Band, BandFigure, MissingData, Panel, Source
+from reports.draw import TITLE_GAP, draw_bands
 from reports.figures import curriculum, elbo_classes, elbo_robot
 from reports.figures.comparison import gather_comparison
 from reports.figures.counts import gather_counts
@@ -456,6 +456,17 @@ def test_a_band_on_a_log_axis_stays_positive():
     assert centre == pytest.approx([(10 * 10 * 1000) ** (1 / 3)])
     assert low[0] > 0 and low[0] < centre[0] < high[0] and high[0] / centre[0] == pytest.approx(centre[0] / low[0])
     assert band.spread(log=False)[1][0] < 0
+
+
+def test_a_tall_figures_title_stands_clear_of_its_panels_titles():
+    # counts.png's four rows of panels: tight_layout alone left their titles touching the figure's
+    band = Band("optuna-best-xi", (0, 1), (300.0, 200.0), (10.0, 10.0), 2, ((290.0, 190.0), (310.0, 210.0)))
+    panels = tuple(Panel(f"env {i}: N_e", "env steps / epoch", (band,), log=True) for i in range(12))
+    fig = draw_bands(BandFigure("N_e, N_b and N_θ per epoch", panels, ncols=3, source=Source("quick", ())))
+    renderer = fig.canvas.get_renderer()
+    title = fig._suptitle.get_window_extent(renderer)
+    highest = max(ax.title.get_window_extent(renderer).y1 for ax in fig.axes)
+    assert title.y0 - highest >= TITLE_GAP * fig.dpi - 0.5
 
 
 def test_coverage_figure_has_a_panel_per_method_and_epoch(catalog):
