@@ -5,10 +5,9 @@ from __future__ import annotations
 
 import argparse
 import ast
-import dataclasses
 import functools
-import inspect
-import textwrap
+from importlib.util import find_spec
+from pathlib import Path
 
 from rig.config import PROFILES
 
@@ -16,25 +15,41 @@ FIELD_DEFAULT = object()
 """field_help's default: the field's own default value"""
 
 
+def _class_node(cls: type | str) -> ast.ClassDef:
+    """The class's definition in its module's source; `cls` a class or "module:Class", which is read without
+    importing the module (harness.plan's would import Optuna, which --help must not wait for)."""
+    module, name = cls.split(":") if isinstance(cls, str) else (cls.__module__, cls.__qualname__)
+    tree = ast.parse(Path(find_spec(module).origin).read_text())
+    return next(node for node in tree.body if isinstance(node, ast.ClassDef) and node.name == name)
+
+
 @functools.cache
-def field_docs(cls: type) -> dict[str, str]:
-    """The docstring under each field of dataclass `cls`, on one line (read from its source)."""
-    body = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0].body
-    return {node.target.id: " ".join(after.value.value.split()) for node, after in zip(body, body[1:])
-            if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(after, ast.Expr)
-            and isinstance(after.value, ast.Constant) and isinstance(after.value.value, str)}
+def field_docs(cls: type | str) -> dict[str, tuple[str, object]]:
+    """Each field of dataclass `cls`: the docstring under it, on one line, and its default where that is a
+    literal (else FIELD_DEFAULT)."""
+    body = _class_node(cls).body
+    found = {}
+    for node, after in zip(body, body[1:]):
+        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(after, ast.Expr) \
+                and isinstance(after.value, ast.Constant) and isinstance(after.value.value, str):
+            try:
+                default = ast.literal_eval(node.value) if node.value is not None else FIELD_DEFAULT
+            except ValueError:
+                default = FIELD_DEFAULT
+            found[node.target.id] = (" ".join(after.value.value.split()), default)
+    return found
 
 
-def field_doc(cls: type, name: str) -> str:
+def field_doc(cls: type | str, name: str) -> str:
     """Field `name`'s docstring, as argparse takes a help text (`%` escaped)."""
-    return field_docs(cls)[name].replace("%", "%%")
+    return field_docs(cls)[name][0].replace("%", "%%")
 
 
-def field_help(cls: type, name: str, default=FIELD_DEFAULT) -> str:
+def field_help(cls: type | str, name: str, default=FIELD_DEFAULT) -> str:
     """Field `name`'s docstring and the option's default: the field's own, another (`default`), or none (None)."""
     if default is FIELD_DEFAULT:
-        default = next(f.default for f in dataclasses.fields(cls) if f.name == name)
-    shown = "" if default is None or default is dataclasses.MISSING else f" (default: {default})"
+        default = field_docs(cls)[name][1]
+    shown = "" if default is None or default is FIELD_DEFAULT else f" (default: {default})"
     return field_doc(cls, name) + shown.replace("%", "%%")
 
 

@@ -19,9 +19,11 @@ from harness.args import STORAGE_VAR, OneLineParser, comma_names, fail, port, po
 from harness.choices import OBJECTIVES, PRUNERS
 from harness.definition import StudyDefinition
 from harness.helptext import add_profile, field_doc, field_help
-from harness.plan import StudyPlan
 from rig.config import TrainConfig, describe, make_config
 from rig.envs import CURRICULA, ENV_IDS
+
+PLAN = "harness.plan:StudyPlan"
+"""read for the help of the options that set its fields, without importing Optuna"""
 
 
 def _add_train(subparsers) -> None:
@@ -173,7 +175,7 @@ def _add_worker_args(p) -> None:
 
 def _add_bf16_arg(p) -> None:
     p.add_argument("--bf16", action="store_true",
-                   help=f"for new studies: {field_doc(StudyPlan, 'bf16')} (AMX or AVX-512 BF16 CPUs, GPUs; refused "
+                   help=f"for new studies: {field_doc(PLAN, 'bf16')} (AMX or AVX-512 BF16 CPUs, GPUs; refused "
                         f"where a worker's device lacks it). A study keeps the precision it was created with; a rerun "
                         f"names it again")
 
@@ -195,7 +197,7 @@ def _add_study(subparsers) -> None:
                    help="run a search over xi even where the clips decide most of its range at L after "
                         "pretraining (refused by default: such a search compares the bounds, not the method)")
     p.add_argument("--pruner", choices=PRUNERS, default="none",
-                   help=f"for new studies: {field_doc(StudyPlan, 'pruner')}. Default none, so that methods compare at "
+                   help=f"for new studies: {field_doc(PLAN, 'pruner')}. Default none, so that methods compare at "
                         f"equal budgets; a study keeps the pruner it was created with")
     _add_heartbeat_arg(p)
     _add_worker_args(p)
@@ -205,12 +207,12 @@ def _add_study(subparsers) -> None:
 
 def _add_heartbeat_arg(p) -> None:
     p.add_argument("--heartbeat", type=positive, default=30,
-                   help=f"for new studies: {field_help(StudyPlan, 'heartbeat_s', 30)}")
+                   help=f"for new studies: {field_help(PLAN, 'heartbeat_s', 30)}")
 
 
 def _add_objectives_arg(p) -> None:
     p.add_argument("--objectives", default="distance",
-                   help=f"{field_doc(StudyPlan, 'objectives')}, in studies of their own, "
+                   help=f"{field_doc(PLAN, 'objectives')}, in studies of their own, "
                         f"<env>-<mode>-mo-<cost>-<profile>. One of distance, distance,cost or distance,cpu "
                         f"({'; '.join(f'{k}: {v}' for k, v in OBJECTIVES.items())}) (default: distance)")
 

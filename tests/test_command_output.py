@@ -54,14 +54,15 @@ def test_the_help_of_an_option_is_its_config_fields_docstring(command, capsys):
         cli_main([command, "--help"])
     shown = "".join(capsys.readouterr().out.split())  # argparse wraps lines, at hyphens too
     for cls, name in HELP_FIELDS[command]:
-        assert "".join(field_docs(cls)[name].split()) in shown, (cls.__name__, name)
+        assert "".join(field_docs(cls)[name][0].split()) in shown, (cls.__name__, name)
     assert "(default:1.0)" in shown if command == "train" else "(default:30)" in shown  # the field's default
 
 
 def test_the_field_docstrings_are_read_from_the_source():
     docs = field_docs(TrainConfig)
-    assert docs["xi"] == "scale of -beta-ELBO in the auto-tune rule: N = clip(xi * L * count_scale)"
+    assert docs["xi"] == ("scale of -beta-ELBO in the auto-tune rule: N = clip(xi * L * count_scale)", 1.0)
     assert set(docs) == {f for f in TrainConfig.__dataclass_fields__}  # every field has its one line
+    assert field_docs("harness.plan:StudyPlan") == field_docs(StudyPlan)  # read without importing it
 
 
 def test_parameters_and_the_profile_are_shown_at_4_significant_digits():
