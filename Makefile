@@ -59,8 +59,11 @@ test: $(VENV)/.pbt bytecode system-deps
 bench: $(VENV)/.bench bytecode system-deps
 	$(PY) -m benchmarks
 
+# ENV: a built-in env's name or a user's gymnasium id, module:Id (ENV=mypkg:MyReach-v0 imports mypkg first);
+# its file names spell ':' and '/' as '-' (rig.envs.file_stem), as the commands' defaults do.
+ENV_STEM = $(subst /,-,$(subst :,-,$(ENV)))
 train: venv system-deps
-	$(VENV)/bin/rig-autotune train --env '$(ENV)' --profile '$(PROFILE)' --seed '$(SEED)' --out 'runs/$(ENV)-$(PROFILE)-s$(SEED)'
+	$(VENV)/bin/rig-autotune train --env '$(ENV)' --profile '$(PROFILE)' --seed '$(SEED)' --out 'runs/$(ENV_STEM)-$(PROFILE)-s$(SEED)'
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache
@@ -85,9 +88,9 @@ OUT :=
 BEFORE :=
 BEFORE_ARG = $(if $(BEFORE),--before $(foreach d,$(wildcard $(BEFORE)),'$(d)'))
 GIVEN_ENV  = $(if $(filter command line,$(origin ENV)),$(ENV))
-REPORT_DB  = $(or $(DB),$(if $(STORAGE),,$(if $(GIVEN_ENV),$(GIVEN_ENV).db)))
+REPORT_DB  = $(or $(DB),$(if $(STORAGE),,$(if $(GIVEN_ENV),$(ENV_STEM).db)))
 report: venv
-	$(PY) -m reports --profile '$(PROFILE)' $(if $(REPORT_DB),--db $(foreach d,$(REPORT_DB),'$(d)')) \
+	$(VENV)/bin/rig-autotune report --profile '$(PROFILE)' $(if $(REPORT_DB),--db $(foreach d,$(REPORT_DB),'$(d)')) \
 		$(if $(OUT),--out '$(OUT)') $(BEFORE_ARG)
 
 # Experiment E2, the Optuna studies (harness/, studies/ENV.py): ENV's TPE studies (MODE both, fixed or

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -153,7 +154,8 @@ class _Pool:
 
     def __init__(self, target: StorageTarget, names: list[str], threads: int,
                  devices: list[worker_devices.WorkerDevice], keep_checkpoints: bool):
-        self._command = [sys.executable, "-m", "harness.worker", "--artifacts", str(target.artifacts),
+        # -P: the current folder stays off the import path (a folder there named like a package would hide it)
+        self._command = [sys.executable, "-P", "-m", "harness.worker", "--artifacts", str(target.artifacts),
                          "--threads", str(threads), "--parent", str(os.getpid())] + \
                         [arg for name in names for arg in ("--study", name)] + \
                         (["--keep-checkpoints"] if keep_checkpoints else [])
@@ -327,7 +329,15 @@ def _report_time(studies: dict[str, optuna.Study], started: datetime, workers: i
 
 def serve_dashboard(target: StorageTarget, port: int) -> None:
     """optuna-dashboard on the storage, bound to 127.0.0.1, in this process: its command line takes the
-    storage URL only as an argument, which would show a password in every user's `ps`."""
+    storage URL only as an argument, which would show a password in every user's `ps`. ValueError with one
+    line if the port is taken (the server would say so in a traceback, after its first lines)."""
     import optuna_dashboard
 
+    with socket.socket() as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the server binds: a closed port is free
+        try:
+            probe.bind(("127.0.0.1", port))
+        except OSError as error:
+            raise ValueError(f"--port {port}: 127.0.0.1:{port} is taken ({error.strerror}); give another port") from None
+    print(f"optuna-dashboard on {target.shown}: http://127.0.0.1:{port}", file=sys.stderr)
     optuna_dashboard.run_server(target.open(), host="127.0.0.1", port=port, artifact_store=target.artifact_store())

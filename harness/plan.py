@@ -16,6 +16,7 @@ from optuna.trial import TrialState
 
 from harness.choices import Pruner
 from harness.definition import Mode, StudyDefinition, scaled_epochs
+from rig.envs import file_stem
 
 Kind = Literal["tpe", "confirm", "pbt"]
 
@@ -132,9 +133,10 @@ class StudyPlan:
 def study_name(env: str, mode_or_confirm: str, profile: str, objectives: tuple[str, ...] = DISTANCE_ONLY) -> str:
     """`<env>-fixed-<profile>`, `<env>-autotune-<profile>`, `<env>-confirm-<profile>` and `<env>-pbt-<profile>`; a multi-objective
     study `<env>-<mode>-mo-<cost>-<profile>` (e.g. nowall-fixed-mo-cost-quick), so that it never shares a
-    name, and so a DB entry, with the single-objective study of the same space."""
+    name, and so a DB entry, with the single-objective study of the same space. A user's env `module:ns/Id` as
+    `module-ns-Id` (rig.envs.file_stem): the names make folders and files (checkpoints, figures)."""
     costs = f"mo-{'-'.join(objectives[1:])}-" if len(objectives) > 1 else ""
-    return f"{env}-{mode_or_confirm}-{costs}{profile}"
+    return f"{file_stem(env)}-{mode_or_confirm}-{costs}{profile}"
 
 
 @dataclass(frozen=True)

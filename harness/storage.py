@@ -23,6 +23,8 @@ from optuna.artifacts import FileSystemArtifactStore
 from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
 from optuna.storages._rdb.models import BaseModel as _OptunaTables
 
+from rig.envs import file_stem
+
 if TYPE_CHECKING:  # torch: imported by the workers that train, not by every command that opens a storage
     from rig.pretrain_cache import PretrainCache
 
@@ -208,10 +210,11 @@ def resolve(env: str | None, db: str | None, url: str | None, artifacts: str | N
 
 
 def default_db(name: str) -> Path:
-    """`<name>.db` in the current folder: the default storage of env `name`'s studies (and of E1's), as
-    results/<profile>/ holds them, never inside the installed package. Not in a folder of its own: one
-    named like a package (studies/) would hide that package from `python -m` there, in an editable install."""
-    return Path(f"{name}.db")
+    """`<name>.db` in the current folder (a user's `module:ns/Id` as rig.envs.file_stem writes it): the default
+    storage of env `name`'s studies (and of E1's), as results/<profile>/ holds them, never inside the installed
+    package. Not in a folder of its own: one named like a package (studies/) would hide that package from
+    `python -m` there, in an editable install."""
+    return Path(f"{file_stem(name)}.db")
 
 
 def local_dbs() -> list[Path]:

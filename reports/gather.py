@@ -567,7 +567,8 @@ def gather_coverage(catalog: Catalog, profile: str, env: str) -> CoverageFigure:
     if not arrays:
         raise MissingData("; ".join(notes))
     epochs = coverage_epochs(min(len(a["epoch"]) for _, a in arrays.values()))
-    cells = tuple(Paths(m, e, run.seed, a["positions"][e], a["goal_positions"][e])
+    # drawn in the x, y plane, whatever the dimension of a user env's positions
+    cells = tuple(Paths(m, e, run.seed, a["positions"][e][..., :2], a["goal_positions"][e][..., :2])
                   for e in epochs for m, (run, a) in arrays.items())
     return CoverageFigure(env, epochs, cells, tuple(arrays), is_robot(env), _source(profile, [ref], notes))
 

@@ -27,10 +27,9 @@ from rig.buffer import LatentReplayBuffer
 from rig.checkpoint import CheckpointError, TrainerState, one_line, save
 from rig.config import TrainConfig
 from rig.device import frames_device
-from rig.envs import env_schedule, make_env
+from rig.envs import FRAME_SHAPE, env_schedule, make_env
 from rig.pretrain_cache import Pretrained, PretrainCache, key
 from rig.sac import SAC
-from rig.conventions import IMAGE_SHAPE
 from rig.vae import ConvVAE, ElboTerms, VAETrainer
 
 
@@ -88,9 +87,10 @@ class EpochStats:
     wall_s: float
     """wall time of this epoch"""
     positions: np.ndarray = field(repr=False, compare=False)
-    """(eval episodes, l + 1, 2): the point's (or end effector's) xy at every eval step"""
+    """(eval episodes, l + 1, d): info["position"] at every eval step (the point's or the end effector's xy in
+    the built-in envs; a user's env keeps its d)"""
     goal_positions: np.ndarray = field(repr=False, compare=False)
-    """(eval episodes, 2)"""
+    """(eval episodes, d): info["goal_position"]"""
 
     def row(self) -> dict:
         """The scalar fields, one CSV row."""
@@ -280,7 +280,7 @@ def _new_sac(config: TrainConfig, action_dim: int) -> SAC:
 
 
 def _new_buffer(config: TrainConfig, action_dim: int, rng: np.random.Generator) -> LatentReplayBuffer:
-    return LatentReplayBuffer(epoch_counts(config, 0, None).n_b, IMAGE_SHAPE[1:] + IMAGE_SHAPE[:1], action_dim,
+    return LatentReplayBuffer(epoch_counts(config, 0, None).n_b, FRAME_SHAPE, action_dim,
                               config.latent_dim, rng, config.device, frames_device(config))
 
 
@@ -455,8 +455,8 @@ def _evaluate(env: gym.Env, vae: ConvVAE, sac: SAC, episodes: int, path_length: 
         metrics["puck_distance"].append(info.get("puck_distance", 0.0))
         metrics["success"].append(float(info["success"]))
         positions += [positions[-1]] * (path_length + 1 - len(positions))
-        metrics["positions"].append(np.stack(positions)[:, :2])
-        metrics["goal_positions"].append(np.asarray(info["goal_position"])[:2])
+        metrics["positions"].append(np.stack(positions))
+        metrics["goal_positions"].append(np.asarray(info["goal_position"]))
     return _Evaluation(**{name: np.asarray(values) for name, values in metrics.items()})
 
 

@@ -12,6 +12,7 @@ import argparse
 import math
 import os
 import sys
+from importlib.metadata import version
 from pathlib import Path
 
 import studies
@@ -27,7 +28,8 @@ def _add_train(subparsers) -> None:
                     "OUT/trajectories.npz (evaluation positions per epoch, episode and step).")
     p.add_argument("--env", default="nowall",
                    help="nowall, multiwall, multicolor, reach, push, multipush, nav-curriculum, robot-curriculum, "
-                        "or a registered gymnasium id with the goal-image interface (default: nowall)")
+                        "or a gymnasium id with the goal-image interface, module:Id to import module first "
+                        "(default: nowall)")
     p.add_argument("--mode", choices=("autotune", "fixed"), default="autotune",
                    help="autotune: N_e, N_b, N_theta from xi * (-beta-ELBO); fixed: plain RIG (default: autotune)")
     p.add_argument("--xi", type=float, help="autotune scale xi (> 0; default 1.0)")
@@ -62,7 +64,7 @@ def _add_device_arg(p) -> None:
 
 
 def _train(args) -> None:
-    from rig.envs import env_schedule
+    from rig.envs import env_schedule, file_stem
 
     fixed_counts = {"n_e": args.n_e, "n_b": args.n_b, "n_theta": args.n_theta}
     if args.mode == "autotune" and any(v is not None for v in fixed_counts.values()):
@@ -88,7 +90,7 @@ def _train(args) -> None:
             print(f"--bf16: {device} does not compute bfloat16 natively (on a CPU: no AMX or AVX-512 BF16), "
                   f"where it is slower than float32; running float32", file=sys.stderr)
         config = make_config(args.profile, **values, device=device, sac_bf16=bf16 or None, vae_bf16=bf16 or None)
-        out = args.out or Path("runs") / f"{args.env}-{args.mode}-{args.profile}-s{args.seed}"
+        out = args.out or Path("runs") / f"{file_stem(args.env)}-{args.mode}-{args.profile}-s{args.seed}"
         writer = RunWriter(out, config)
     except ValueError as error:
         fail(str(error))
@@ -138,9 +140,12 @@ def _print_start(config) -> None:
 
 
 def _add_study_env_arg(p, default: str | None = "nowall", help: str = "(default: nowall)") -> None:
-    """--env, one of the envs with a definition in studies/, the list that --help and the refusals show."""
-    p.add_argument("--env", default=default, choices=studies.ENVS, metavar="ENV",
-                   help=f"an env with a study definition in studies/: {', '.join(studies.ENVS)} {help}")
+    """--env, one of the envs with a definition in studies/, the list that --help and the refusals show, or a
+    user's env (the handlers check it with rig.envs.env_schedule)."""
+    p.add_argument("--env", default=default, metavar="ENV",
+                   help=f"an env with a study definition in studies/: {', '.join(studies.ENVS)}, or a gymnasium id "
+                        f"(module:Id imports module first) with the goal interface, which takes the paper's search "
+                        f"spaces {help}")
 
 
 def _add_storage_args(p, default: str) -> None:
@@ -405,7 +410,6 @@ def _dashboard(args) -> None:
         db = args.db or (None if args.env or args.storage else str(latest_db()))
         target = resolve(args.env, db, args.storage, args.artifacts, must_exist=True)
         target.check_artifacts()
-        print(f"optuna-dashboard on {target.shown}: http://127.0.0.1:{args.port}", file=sys.stderr)
         serve_dashboard(target, args.port)
     except ValueError as error:
         fail(str(error))
@@ -475,12 +479,29 @@ def _calibrate(args) -> None:
               "(--elbo-convention) and the profile's bounds before a study", file=sys.stderr)
 
 
-SUBCOMMANDS = (_add_train, _add_calibrate, _add_study, _add_worker, _add_confirm, _add_pbt, _add_dashboard)
+def _add_report(subparsers) -> None:
+    p = subparsers.add_parser(
+        "report", help="the figures and REPORT.md from the study DBs (rig-autotune report --help)", add_help=False,
+        description="python -m reports, run as a subcommand: the current folder cannot hide its packages (python -m "
+                    "puts it first on the import path, where a folder named studies/ would be taken for the package)")
+    p.set_defaults(run=_report, passes_on=True)  # its arguments are python -m reports's (main hands them on)
+
+
+def _report(args) -> None:
+    import runpy
+
+    sys.argv = ["rig-autotune report", *args.passed_on]
+    runpy.run_module("reports", run_name="__main__")
+
+
+SUBCOMMANDS = (_add_train, _add_calibrate, _add_study, _add_worker, _add_confirm, _add_pbt, _add_dashboard,
+               _add_report)
 """each adds one subcommand, in the order `--help` lists them"""
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="rig-autotune", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"rig-autotune {version('rig-autotune')}")
     subparsers = parser.add_subparsers(dest="command", required=True)
     for add in SUBCOMMANDS:
         add(subparsers)
@@ -488,7 +509,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> None:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args, rest = parser.parse_known_args(argv)
+    if rest and not getattr(args, "passes_on", False):
+        parser.error(f"unrecognized arguments: {' '.join(rest)}")
+    args.passed_on = rest
     args.run(args)
 
 

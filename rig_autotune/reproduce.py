@@ -225,7 +225,7 @@ def _run_step(step: Step, drained: list[signal.Signals]) -> int:
     is recorded in `drained`, and passed on to a step that drains."""
     mask = signal.pthread_sigmask(signal.SIG_BLOCK, {DRAIN_SIGNAL})  # until the step's handler is in place
     try:
-        proc = subprocess.Popen([sys.executable, "-m", *step.command])
+        proc = subprocess.Popen([sys.executable, "-P", "-m", *step.command])  # -P: see harness.launch
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, mask)
 

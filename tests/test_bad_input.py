@@ -1,6 +1,7 @@
 """Bad input to every command (issue 9): one line on stderr, exit code 2, nothing written or changed."""
 
 import os
+import socket
 import subprocess
 import sys
 
@@ -21,9 +22,9 @@ def _file(path):
     (RIG, ["train", "--seed", "-1", "--out", "{tmp}/run"], None, "seed must be >= 0, got -1"),
     (RIG, ["train", "--xi", "inf", "--out", "{tmp}/run"], None, "xi must be finite and > 0, got inf"),
     (RIG, ["train", "--env", "CartPole-v1", "--out", "{tmp}/run"], None,
-     "env 'CartPole-v1' lacks the goal interface: 48x48x3 uint8 observations (it has Box (4,) float32); "
-     "info['goal_image'] at reset; info['goal_distance'], info['success'], info['position'], "
-     "info['goal_position'] at every step"),
+     "env 'CartPole-v1' lacks the goal interface: a Box action space of shape (n,) in [-1, 1] (it has Discrete(2)); "
+     "48x48x3 uint8 observations (it has Box (4,) float32); info['goal_image'] at reset; info['goal_distance'], "
+     "info['success'], info['position'], info['goal_position'] at every step"),
     (RIG, ["dashboard", "--port", "70000", "--db", "{tmp}/a.db"], None, "must be a TCP port, 1 to 65535, got 70000"),
     (RIG, ["pbt", "--population", "1", "--db", "{tmp}/a.db"], None, "--population must be >= 2"),
     (RIG, ["study", "--artifacts", "{tmp}/file", "--db", "{tmp}/a.db"], _file, "cannot write the artifact folder"),
@@ -80,6 +81,28 @@ def test_make_hands_bf16_to_study_and_confirm():
     for target in ("study", "confirm"):
         assert "--bf16" in make_dry_run(target, "BF16=1")
         assert "--bf16" not in make_dry_run(target)  # the default: float32 studies
+
+
+def test_a_dashboard_on_a_port_in_use_is_one_line_exit_2(tmp_path):
+    import optuna
+
+    optuna.create_study(study_name="s", storage=f"sqlite:///{tmp_path / 'a.db'}")
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        result = subprocess.run([sys.executable, *RIG, "dashboard", "--port", str(port), "--db", str(tmp_path / "a.db")],
+                                capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert result.returncode == 2
+    assert result.stderr == (f"rig-autotune: error: --port {port}: 127.0.0.1:{port} is taken (Address already in use); "
+                             "give another port\n")
+
+
+def test_make_takes_a_users_env_as_module_colon_id():
+    shown = make_dry_run("train", "ENV=mypkg:ns/MyReach-v0", "PROFILE=smoke")
+    assert "--env 'mypkg:ns/MyReach-v0'" in shown and "--out 'runs/mypkg-ns-MyReach-v0-smoke-s0'" in shown
+    assert "--env 'mypkg:MyReach-v0'" in make_dry_run("study", "ENV=mypkg:MyReach-v0")
+    assert "--db 'mypkg-MyReach-v0.db'" in make_dry_run("report", "ENV=mypkg:MyReach-v0")
 
 
 def test_make_dashboard_and_report_follow_env_and_db_as_make_study_does():

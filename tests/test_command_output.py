@@ -4,11 +4,13 @@ test in test_docs.py runs a smoke train and study from an empty folder): one err
 
 import os
 import time
+from importlib.metadata import version
 from pathlib import Path
 
 import pytest
 
 import studies
+from harness.definition import StudyDefinition
 from harness.launch import clock, shown_params
 from harness.prepare import prepare_tpe
 from harness.storage import latest_db, local_dbs, resolve
@@ -27,13 +29,30 @@ def test_every_refusal_of_the_command_has_one_prefix(args, capsys):
     assert stopped.value.code == 2 and err.startswith("rig-autotune: error: ") and len(err.splitlines()) == 1, err
 
 
-def test_the_envs_a_study_accepts_are_the_definitions_in_studies(capsys):
+def test_the_envs_a_study_accepts_are_the_definitions_in_studies_and_any_users_env(capsys):
     assert studies.ENVS == ("multipush", "multiwall", "nav-curriculum", "nowall", "push", "robot-curriculum")
     with pytest.raises(SystemExit):
         cli_main(["study", "--help"])
     assert ",".join(studies.ENVS) in "".join(capsys.readouterr().out.split())  # --help names the same list
     with pytest.raises(ValueError, match="defined: multipush, multiwall, nav-curriculum, nowall, push, robot-curr"):
-        studies.load("reach")
+        studies.load("reach")  # a built-in env without a definition
+    assert studies.load("mypkg:MyReach-v0") == StudyDefinition(env="mypkg:MyReach-v0")  # the paper's spaces
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as stopped:
+        cli_main(["--version"])
+    assert stopped.value.code == 0 and capsys.readouterr().out == f"rig-autotune {version('rig-autotune')}\n"
+
+
+def test_report_is_a_subcommand_that_hands_on_its_arguments(capsys):
+    with pytest.raises(SystemExit) as stopped:
+        cli_main(["report", "--profile", "nosuch"])
+    err = capsys.readouterr().err
+    assert stopped.value.code == 2 and "argument --profile: invalid choice: 'nosuch'" in err and len(err.splitlines()) == 1
+    with pytest.raises(SystemExit) as stopped:  # any other subcommand refuses what it does not know
+        cli_main(["train", "--profile", "smoke", "--nosuch"])
+    assert stopped.value.code == 2 and "unrecognized arguments: --nosuch" in capsys.readouterr().err
 
 
 def test_parameters_and_the_profile_are_shown_at_4_significant_digits():

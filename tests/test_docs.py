@@ -90,7 +90,7 @@ def problems(page: Path, text: str) -> list[str]:
 def test_the_makefile_and_the_cli_are_read_right():
     assert {"venv", "test", "study", "worker", "confirm", "dashboard", "report", "reproduce", "pbt"} <= make_targets()
     assert not {".PHONY", "PROFILE", "WHERE", "$(VENV)/.installed"} & make_targets()
-    assert subcommands() == {"train", "calibrate", "study", "worker", "confirm", "pbt", "dashboard"}
+    assert subcommands() == {"train", "calibrate", "study", "worker", "confirm", "pbt", "dashboard", "report"}
 
 
 def test_the_check_finds_a_misnamed_target_or_subcommand_and_a_broken_link():
@@ -142,7 +142,7 @@ def test_the_quickstart_runs_from_an_empty_folder_and_writes_only_there(tmp_path
     prints to a log no progress bar's cursor moves and no number longer than 4 significant digits."""
     commands = quickstart()
     assert [c.split()[:2] for c in commands] == [["rig-autotune", "train"], ["rig-autotune", "study"],
-                                                 ["python", "-m"]]
+                                                 ["rig-autotune", "report"]]
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
            "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
     before = repo_files()
