@@ -27,7 +27,7 @@ from tqdm import tqdm
 from harness import devices as worker_devices
 from harness.args import STORAGE_VAR
 from harness.plan import StudyPlan, Tally
-from harness.storage import StorageTarget, load_study
+from harness.storage import Keep, StorageTarget, load_study
 from rig.config import describe, make_config
 
 THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
@@ -51,7 +51,7 @@ def default_threads(workers: int) -> int:
 
 
 def run_workers(target: StorageTarget, names: list[str], workers: int, threads: int,
-                devices: list[worker_devices.WorkerDevice] | None = None, keep_checkpoints: bool = False) -> int:
+                devices: list[worker_devices.WorkerDevice] | None = None, keep: Keep = Keep()) -> int:
     """Runs `workers` worker processes (fewer where fewer trials are left) on the studies until all are
     done, worker i on devices[i] (default: the CPU); the exit code: 0 when every study reached its budget, 1
     when not, 128 + the signal after Ctrl-C (130), SIGTERM or SIGHUP, and after a drain (SIGUSR1) that left
@@ -74,7 +74,7 @@ def run_workers(target: StorageTarget, names: list[str], workers: int, threads: 
     started = datetime.now()
     progress = _Progress(studies, plans, workers)
     with _stop_signals() as received, drain_signal() as drained:
-        pool = _Pool(target, names, threads, devices, keep_checkpoints)
+        pool = _Pool(target, names, threads, devices, keep)
         try:
             while not received and pool.poll(lambda: all(_tally(studies[n]).finished(p) for n, p in plans.items())):
                 if drained and not pool.draining:
@@ -153,12 +153,13 @@ class _Pool:
     is started again while the studies are unfinished, up to RESPAWNS times per worker."""
 
     def __init__(self, target: StorageTarget, names: list[str], threads: int,
-                 devices: list[worker_devices.WorkerDevice], keep_checkpoints: bool):
+                 devices: list[worker_devices.WorkerDevice], keep: Keep):
         # -P: the current folder stays off the import path (a folder there named like a package would hide it)
         self._command = [sys.executable, "-P", "-m", "harness.worker", "--artifacts", str(target.artifacts),
                          "--threads", str(threads), "--parent", str(os.getpid())] + \
                         [arg for name in names for arg in ("--study", name)] + \
-                        (["--keep-checkpoints"] if keep_checkpoints else [])
+                        (["--keep-checkpoints"] if keep.checkpoints else []) + \
+                        (["--keep-all-weights"] if keep.all_weights else [])
         # The URL in the environment, not in argv: a password there would show in every user's `ps`.
         self._env = {**os.environ, STORAGE_VAR: target.url, **{var: str(threads) for var in THREAD_VARS}}
         self._devices = devices

@@ -70,10 +70,11 @@ def _configure(trial: optuna.Trial, plan: StudyPlan, threads: int, device: str) 
 
 def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifactStore, threads: int,
               device: str = "cpu", pretrain_cache: PretrainCache | None = None, checkpoint: Path | None = None,
-              resume: TrainerState | None = None) -> list[float]:
+              resume: TrainerState | None = None, weights: Path | None = None) -> list[float]:
     """`pretrain_cache`: where pretrained VAEs are shared; `checkpoint`: the file the run's state is saved to
     after every epoch; `resume`: the state an earlier attempt of this trial saved, whose epochs open the
-    recorded series (user attribute resumed_from_epoch: the first epoch this attempt trains)."""
+    recorded series (user attribute resumed_from_epoch: the first epoch this attempt trains); `weights`: the
+    file the run's networks are saved to after its last epoch (rig.checkpoint.RunWeights)."""
     config = _configure(trial, plan, threads, device)
     trial.set_user_attr("config", dataclasses.asdict(config))
     trial.set_user_attr("elbo_convention", config.elbo_convention)  # the units of every L the trial records
@@ -89,7 +90,7 @@ def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifac
     try:
         for stats in epochs_of(resume) if resume else ():  # the pruner may stop a retry on its earlier epochs
             recorder(stats)
-        result = train(config, recorder, pretrain_cache, checkpoint, resume)
+        result = train(config, recorder, pretrain_cache, checkpoint, resume, weights)
     except Exception:  # pruned, NaN, out of memory, ...: the epochs done are kept; the worker records why
         save()
         raise

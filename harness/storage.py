@@ -36,6 +36,8 @@ MAX_RETRIES = 3
 """a trial whose worker died is retried this often, then given up (and TPE samples a new one)"""
 LOCK_TIMEOUT_S = 300
 """how long a worker waits for the claim lock, held for milliseconds, before it gives up with an error"""
+WEIGHTS = "weights"
+"""the artifact folder's subfolder of the finished trials' networks"""
 PRETRAINED = "pretrained"
 """the artifact folder's subfolder of pretrained VAEs (rig.pretrain_cache)"""
 CHECKPOINTS = "checkpoints"
@@ -118,6 +120,12 @@ class StorageTarget:
         folder, so that workers on other machines that share it resume each other's trials."""
         return self.artifacts / CHECKPOINTS
 
+    @property
+    def weights(self) -> Path:
+        """Folder of the finished trials' networks, `<study>/trial-<number>.pt` (rig.checkpoint.RunWeights): the
+        best trials' (Keep.all_weights: every COMPLETE trial's), what a replay of a trial's policy loads."""
+        return self.artifacts / WEIGHTS
+
     def pretrain_cache(self) -> PretrainCache:
         """Pretrained VAEs shared by the study's trials, beside their artifacts (derived data: safe to delete)."""
         from rig.pretrain_cache import PretrainCache
@@ -176,6 +184,18 @@ class ClaimLock:
                 yield
             finally:
                 connection.execute(sqlalchemy.text("SELECT pg_advisory_unlock(:key)"), {"key": _LOCK_KEY})
+
+
+@dataclass(frozen=True)
+class Keep:
+    """What the workers keep in the artifact folder once a trial has ended."""
+
+    checkpoints: bool = False
+    """every trial's checkpoint (its whole state, mostly the buffer's frames); else deleted once the trial has ended
+    for good"""
+    all_weights: bool = False
+    """every COMPLETE trial's weights; else only those of the study's best trials (best_trials: the best, or a
+    multi-objective study's Pareto front)"""
 
 
 def resolve(env: str | None, db: str | None, url: str | None, artifacts: str | None,

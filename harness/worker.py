@@ -19,7 +19,9 @@ worker sent SIGUSR1 (the parent's drain) finishes its running trial and then exi
 Checkpoints: a running trial saves its whole state after every epoch to
 `<artifacts>/checkpoints/<study>/trial-<n>.pt` (n: the number of the trial first tried), so its retry
 resumes after the last epoch done instead of from the beginning; the file goes once the trial has ended
-for good, unless --keep-checkpoints.
+for good, unless --keep-checkpoints. A trial that runs all its epochs saves its networks to
+`<artifacts>/weights/<study>/trial-<n>.pt` (n: its own number); once it is told, the worker removes those of
+the study's ended trials that are not among its best (unless --keep-all-weights).
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ from harness.args import STORAGE_VAR
 from harness.launch import shown_params
 from harness.objective import run_trial
 from harness.plan import StudyPlan, Tally
-from harness.storage import ClaimLock, StorageTarget, load_study, resolve, trials_with_heartbeat
+from harness.storage import ClaimLock, Keep, StorageTarget, load_study, resolve, trials_with_heartbeat
 from rig.checkpoint import CheckpointError, TrainerState, delete, load
 
 POLL_S = 2.0
@@ -174,11 +176,11 @@ class _Heartbeat:
         self._thread.join()
 
 
-def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int, device: str,
-         keep_checkpoints: bool) -> None:
+def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int, device: str, keep: Keep) -> None:
     """Runs the claimed trial and tells its state; after an interrupt, requeues it and re-raises. The
     trial resumes from its earlier attempt's checkpoint, if any; the checkpoint is deleted once the trial
-    has ended for good (COMPLETE, PRUNED, or FAIL by an exception), unless `keep_checkpoints`."""
+    has ended for good (COMPLETE, PRUNED, or FAIL by an exception), unless `keep.checkpoints`; then, unless
+    `keep.all_weights`, only the study's best trials keep their weights."""
     trial_id = _trial_id(j, trial)
     checkpoint = _checkpoint_path(j, target, trial_id)
     start = time.perf_counter()
@@ -188,7 +190,7 @@ def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int, d
             signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)  # a pending interrupt lands in this try
             resume = _resume_state(j, trial, checkpoint)
             values = run_trial(trial, j.plan, target.artifact_store(), threads, device, target.pretrain_cache(),
-                               checkpoint, resume)
+                               checkpoint, resume, target.weights / j.name / f"trial-{trial.number}.pt")
             if not all(map(math.isfinite, values)):
                 raise ValueError(f"the objective is {values}")
             line = (f"{shown_params(trial.params)}: {', '.join(f'{v:.4g}' for v in values)} "
@@ -217,11 +219,27 @@ def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int, d
                 _requeue(j, trial_id)
     except UpdateFinishedTrialError:  # failed by another worker between our read and our write
         line = _MEANWHILE
-    if line != _MEANWHILE and not interrupted and not keep_checkpoints:  # no attempt of this trial will follow
+    if line != _MEANWHILE and not interrupted and not keep.checkpoints:  # no attempt of this trial will follow
         delete(checkpoint)
+    if not keep.all_weights and not interrupted:
+        _keep_best_weights(j, target.weights / j.name)
     _say(f"{j.name} trial {trial.number} {line}")
     if interrupted:
         raise KeyboardInterrupt
+
+
+def _keep_best_weights(j: _Joined, folder: Path) -> None:
+    """Removes the weights of the study's ended trials that no other COMPLETE trial is worse than in every value:
+    the best (ties too), or a multi-objective study's Pareto front, stay. From one read of the trials, after this
+    worker's tell: a trial still running there (its file saved before its tell) is its own worker's to judge, so
+    two workers that tell at once never remove the better one's."""
+    trials = j.study.get_trials(deepcopy=False)
+    signs = [1 if d == optuna.study.StudyDirection.MINIMIZE else -1 for d in j.study.directions]
+    done = [(t.number, [s * v for s, v in zip(signs, t.values)]) for t in trials if t.state == TrialState.COMPLETE]
+    best = {n for n, v in done if not any(w != v and all(a <= b for a, b in zip(w, v)) for _, w in done)}
+    for t in trials:
+        if t.state.is_finished() and t.number not in best:
+            (folder / f"trial-{t.number}.pt").unlink(missing_ok=True)
 
 
 def _checkpoint_path(j: _Joined, target: StorageTarget, trial_id: int) -> Path:
@@ -259,8 +277,7 @@ def _requeue(j: _Joined, trial_id: int) -> None:
                                           system_attrs={"failed_trial": frozen.number, **frozen.system_attrs}))
 
 
-def work(target: StorageTarget, names: list[str], threads: int, device: str = "cpu",
-         keep_checkpoints: bool = False) -> None:
+def work(target: StorageTarget, names: list[str], threads: int, device: str = "cpu", keep: Keep = Keep()) -> None:
     lock = target.lock()
     joined = [join(target, lock, name) for name in names]
     while True:
@@ -272,7 +289,7 @@ def work(target: StorageTarget, names: list[str], threads: int, device: str = "c
             # A worker told to stop takes no new trial: it would be failed and requeued at once. One drained exits.
             claim = _WAIT if _SIGNALS & signal.sigpending() else _DONE if _draining.is_set() else _claim(joined)
         if isinstance(claim, tuple):
-            _run(*claim, target, threads, device, keep_checkpoints)
+            _run(*claim, target, threads, device, keep)
             continue
         signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)
         if claim == _DONE:
@@ -307,6 +324,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--device", default="cpu", help="torch device: cpu or cuda:N")
     parser.add_argument("--study", action="append", required=True, help="study name (repeatable)")
     parser.add_argument("--keep-checkpoints", action="store_true", help="keep a trial's checkpoint when it ends")
+    parser.add_argument("--keep-all-weights", action="store_true", help="keep every trial's weights, not the best's")
     parser.add_argument("--parent", type=int, help="stop when the process with this pid is no longer the parent")
     args = parser.parse_args(argv)
     # SIGINT too, explicitly: a parent started by `cmd &` in a script ignores SIGINT, its workers inherit
@@ -325,7 +343,7 @@ def main(argv: list[str] | None = None) -> None:
         if not os.environ.get(STORAGE_VAR):
             raise ValueError(f"the storage URL must be in the environment variable {STORAGE_VAR}")
         target = resolve(None, None, os.environ[STORAGE_VAR], args.artifacts, must_exist=True)
-        work(target, args.study, args.threads, args.device, args.keep_checkpoints)
+        work(target, args.study, args.threads, args.device, Keep(args.keep_checkpoints, args.keep_all_weights))
     except KeyboardInterrupt:
         sys.exit(130)
     except ValueError as error:

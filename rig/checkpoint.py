@@ -1,4 +1,5 @@
-"""A run's whole state at the end of an epoch (`TrainerState`) and its file (`save`, `load`).
+"""A run's whole state at the end of an epoch (`TrainerState`) and its file (`save`, `load`); a finished run's
+networks (`RunWeights`) and theirs (`save_weights`, `load_weights`).
 
 The file is `torch.save` of tensors and plain values only (dicts, lists, strings, numbers; numpy
 generator states as JSON text), so it loads with `torch.load(weights_only=True)`: reading a checkpoint
@@ -49,9 +50,33 @@ class TrainerState:
         return len(self.history)
 
 
+@dataclass(frozen=True)
+class RunWeights:
+    """A run's networks after its last epoch, what a replay of its policy loads: a few MB (the VAE's 1.5), where a
+    TrainerState also holds the optimisers, the replay buffer and the random streams."""
+
+    config: dict
+    """the TrainConfig of the run (dataclasses.asdict): the networks' sizes, env and settings"""
+    epochs_done: int
+    """the epochs trained"""
+    vae: dict
+    """ConvVAE.state_dict()"""
+    policy: dict
+    """the SAC policy's state_dict()"""
+    q: dict
+    """the twin Q-networks' state_dict() (one batched module)"""
+    q_target: dict
+    """the target twin Q-networks' state_dict()"""
+
+
 def save(state: TrainerState, path: Path) -> None:
     """Writes `state` to `path` atomically (see write_atomically)."""
     write_atomically({"format": FORMAT, **dataclasses.asdict(state)}, path)
+
+
+def save_weights(weights: RunWeights, path: Path) -> None:
+    """Writes `weights` to `path` atomically, in the checkpoint's format."""
+    write_atomically({"format": FORMAT, **dataclasses.asdict(weights)}, path)
 
 
 def write_atomically(contents: dict, path: Path) -> None:
@@ -79,15 +104,24 @@ def delete(path: Path) -> None:
 
 def load(path: Path) -> TrainerState:
     """The state in `path`, tensors on the CPU; CheckpointError with one line if it cannot be read."""
+    return _load(path, TrainerState, "checkpoint")
+
+
+def load_weights(path: Path) -> RunWeights:
+    """The weights in `path`, tensors on the CPU; CheckpointError with one line if they cannot be read."""
+    return _load(path, RunWeights, "weights file")
+
+
+def _load(path: Path, kind: type, what: str):
     try:
         stored = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as error:  # noqa: BLE001 - truncated, not a zip, a pickle weights_only refuses, unreadable
-        raise CheckpointError(f"checkpoint {str(path)!r} cannot be read: {one_line(error)}") from None
-    fields = {f.name for f in dataclasses.fields(TrainerState)}
+        raise CheckpointError(f"{what} {str(path)!r} cannot be read: {one_line(error)}") from None
+    fields = {f.name for f in dataclasses.fields(kind)}
     if not isinstance(stored, dict) or stored.get("format") != FORMAT or set(stored) != fields | {"format"}:
-        raise CheckpointError(f"checkpoint {str(path)!r} is not a rig checkpoint of format {FORMAT}")
+        raise CheckpointError(f"{what} {str(path)!r} is not a rig {what} of format {FORMAT}")
     del stored["format"]
-    return TrainerState(**stored)
+    return kind(**stored)
 
 
 def one_line(error: BaseException) -> str:

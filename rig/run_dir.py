@@ -1,6 +1,9 @@
-"""A run's output folder: config.json, epochs.csv (a row per epoch) and trajectories.npz.
+"""A run's output folder: config.json, epochs.csv (a row per epoch) and trajectories.npz; checkpoint.pt, the run's
+whole state after its last epoch (rig.checkpoint: what `train --resume` continues from, removed once the run
+ends); weights.pt once it has ended (rig.checkpoint.RunWeights: its policy, Q-networks and VAE).
 
-Each epoch is written as it ends, so a run that stops (NaN, Ctrl-C) keeps every finished epoch.
+Each epoch is written as it ends, so a run that stops (NaN, Ctrl-C, kill -9) keeps every finished epoch. No run
+writes over another: `open_run` refuses a folder that holds a run unless told to resume it or to replace it.
 """
 
 from __future__ import annotations
@@ -8,11 +11,17 @@ from __future__ import annotations
 import csv
 import os
 from pathlib import Path
+from typing import Iterable
 
 import numpy as np
 
+from rig.checkpoint import TrainerState, delete, load
 from rig.config import TrainConfig
-from rig.trainer import EpochStats
+from rig.trainer import EpochStats, check_resumable, epochs_of
+
+CONFIG, EPOCHS, TRAJECTORIES, CHECKPOINT, WEIGHTS = ("config.json", "epochs.csv", "trajectories.npz", "checkpoint.pt",
+                                                     "weights.pt")
+"""the files of a run folder"""
 
 
 def ensure_writable(out: Path) -> Path:
@@ -27,17 +36,55 @@ def ensure_writable(out: Path) -> Path:
     return out
 
 
-class RunWriter:
-    """The trainer callback that writes the run folder."""
+def open_run(out: Path, config: TrainConfig, resume: bool = False,
+             overwrite: bool = False) -> tuple[RunWriter, TrainerState | None]:
+    """The writer of run folder `out` for the run of `config`, and with `resume` the state that it continues from.
+    ValueError with one line, before anything is written, where `out` holds a run and neither `resume` (a stopped
+    run of these settings) nor `overwrite` (any run, whose files are then removed) is given, or holds nothing to
+    resume."""
+    out = Path(out)
+    if resume and overwrite:
+        raise ValueError("--resume continues the run in --out, --overwrite replaces it: give one of them")
+    finished = (out / WEIGHTS).exists()
+    state = None
+    if resume:
+        if finished or not (out / CHECKPOINT).exists():
+            held = "a finished run" if finished else "no stopped run's checkpoint"
+            raise ValueError(f"--resume: {str(out)!r} holds {held}; nothing to continue")
+        state = load(out / CHECKPOINT)
+        try:
+            check_resumable(config, state)
+        except ValueError as error:
+            raise ValueError(f"--resume: {str(out)!r} holds a different run: {error}") from None
+    elif (out / CONFIG).exists() and not overwrite:
+        held = "a finished run" if finished else f"a run stopped after {_rows(out / EPOCHS)} epoch(s)"
+        raise ValueError(f"--out {str(out)!r} holds {held}; --resume continues a stopped run of the same settings, "
+                         "--overwrite replaces it")
+    elif overwrite:
+        delete(out / CHECKPOINT)
+        for name in (CONFIG, EPOCHS, TRAJECTORIES, WEIGHTS):
+            (out / name).unlink(missing_ok=True)
+    return RunWriter(out, config, epochs_of(state) if state else ()), state
 
-    def __init__(self, out: Path, config: TrainConfig):
+
+def _rows(path: Path) -> int:
+    return max(0, len(path.read_text().splitlines()) - 1) if path.exists() else 0
+
+
+class RunWriter:
+    """The trainer callback that writes the run folder, starting with the `done` epochs of a run resumed."""
+
+    def __init__(self, out: Path, config: TrainConfig, done: Iterable[EpochStats] = ()):
         self.out = ensure_writable(Path(out))
-        (self.out / "config.json").write_text(config.to_json() + "\n")
-        self.csv_path = self.out / "epochs.csv"
+        self.checkpoint, self.weights = self.out / CHECKPOINT, self.out / WEIGHTS
+        (self.out / CONFIG).write_text(config.to_json() + "\n")
+        self.csv_path = self.out / EPOCHS
         self.csv_path.unlink(missing_ok=True)
-        (self.out / "trajectories.npz").unlink(missing_ok=True)
+        (self.out / TRAJECTORIES).unlink(missing_ok=True)
         self._positions: list[np.ndarray] = []
         self._goals: list[np.ndarray] = []
+        for stats in done:  # rewritten from the checkpoint: a run killed after its save kept one row fewer
+            self(stats)
 
     def __call__(self, stats: EpochStats) -> None:
         row = stats.row()
@@ -52,4 +99,8 @@ class RunWriter:
         # Written whole and renamed into place, so a reader never sees half a file.
         tmp = self.out / "trajectories.tmp.npz"
         np.savez_compressed(tmp, positions=np.stack(self._positions), goal_positions=np.stack(self._goals))
-        os.replace(tmp, self.out / "trajectories.npz")
+        os.replace(tmp, self.out / TRAJECTORIES)
+
+    def finished(self) -> None:
+        """The run has ended and saved its weights: its checkpoint (the buffer's frames, up to hundreds of MB) goes."""
+        delete(self.checkpoint)

@@ -24,7 +24,7 @@ import torch
 
 from rig.autotune import Counts, epoch_counts
 from rig.buffer import LatentReplayBuffer
-from rig.checkpoint import CheckpointError, TrainerState, one_line, save
+from rig.checkpoint import CheckpointError, RunWeights, TrainerState, one_line, save, save_weights
 from rig.config import TrainConfig
 from rig.device import frames_device
 from rig.envs import FRAME_SHAPE, env_schedule, make_env
@@ -177,11 +177,13 @@ its threads, and the counts from the next epoch on (population-based training ch
 
 
 def train(config: TrainConfig, callback: Callback | None = None, pretrain_cache: PretrainCache | None = None,
-          checkpoint: Path | None = None, resume: TrainerState | None = None) -> TrainResult:
+          checkpoint: Path | None = None, resume: TrainerState | None = None,
+          weights: Path | None = None) -> TrainResult:
     """The run of `config`. `pretrain_cache` (optional) keeps pretrained VAEs for the next run that needs the
     same one. `checkpoint`: a file that the whole state is saved to after every epoch (before the callback
     sees it, so an epoch done is never lost). `resume`: such a state to continue from, with the same streams,
-    as if the run had not stopped: its epochs open the result; the callback sees the epochs run now."""
+    as if the run had not stopped: its epochs open the result; the callback sees the epochs run now.
+    `weights`: a file that the networks are saved to after the last epoch (rig.checkpoint.RunWeights)."""
     schedule = env_schedule(config.env, config.curriculum_scale)
     run = _resumed(config, schedule, resume) if resume is not None else _fresh(config, schedule, pretrain_cache)
     stage_of = dict(schedule)
@@ -224,6 +226,8 @@ def train(config: TrainConfig, callback: Callback | None = None, pretrain_cache:
         if callback is not None:
             callback(stats)
     run.close()
+    if weights is not None:
+        save_weights(run.weights(), weights)
     return TrainResult(config=config, pretrain=run.pretrain, epochs=tuple(run.history))
 
 
@@ -272,6 +276,11 @@ class _Run:
                             history=history, vae=self.vae_trainer.state_dict(), sac=self.sac.state_dict(),
                             buffer=self.buffer.state_dict(), rng=rng)
 
+    def weights(self) -> RunWeights:
+        return RunWeights(config=dataclasses.asdict(self.config), epochs_done=len(self.history),
+                          vae=self.vae.state_dict(), policy=self.sac.policy.state_dict(), q=self.sac.q.state_dict(),
+                          q_target=self.sac.q_target.state_dict())
+
 
 def _new_sac(config: TrainConfig, action_dim: int) -> SAC:
     return SAC(config.latent_dim, action_dim, config.hidden_sizes, policy_lr=config.policy_lr, q_lr=config.q_lr,
@@ -297,8 +306,9 @@ def _fresh(config: TrainConfig, schedule: tuple[tuple[int, str], ...], cache: Pr
     return run
 
 
-def _resumed(config: TrainConfig, schedule: tuple[tuple[int, str], ...], state: TrainerState) -> _Run:
-    """The run that saved `state`, rebuilt; CheckpointError with one line if `state` does not fit `config`."""
+def check_resumable(config: TrainConfig, state: TrainerState) -> None:
+    """CheckpointError with one line if the run of `config` cannot continue from `state`: another run's settings
+    (but RESUMABLE's), or as many epochs as it has, or more."""
     saved = {**_DEFAULTS, **state.config}
     differences = [f"{name} {saved[name]!r}, not {value!r}" for name, value in dataclasses.asdict(config).items()
                    if name not in RESUMABLE and saved[name] != value]
@@ -306,6 +316,11 @@ def _resumed(config: TrainConfig, schedule: tuple[tuple[int, str], ...], state: 
         raise CheckpointError(f"the checkpoint was saved by a run with other settings: {'; '.join(differences)}")
     if not 1 <= state.epochs_done <= config.epochs:
         raise CheckpointError(f"the checkpoint holds {state.epochs_done} epochs; this run has {config.epochs}")
+
+
+def _resumed(config: TrainConfig, schedule: tuple[tuple[int, str], ...], state: TrainerState) -> _Run:
+    """The run that saved `state`, rebuilt; CheckpointError with one line if `state` does not fit `config`."""
+    check_resumable(config, state)
     if config.threads:
         torch.set_num_threads(config.threads)
     last = state.epochs_done - 1

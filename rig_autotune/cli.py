@@ -24,8 +24,10 @@ from rig.config import PROFILES, describe, make_config
 def _add_train(subparsers) -> None:
     p = subparsers.add_parser(
         "train", help="train one RIG-SAC run and write its folder",
-        description="Train RIG-SAC once. Writes OUT/config.json, OUT/epochs.csv (a row per epoch) and "
-                    "OUT/trajectories.npz (evaluation positions per epoch, episode and step).")
+        description="Train RIG-SAC once. Writes OUT/config.json, OUT/epochs.csv (a row per epoch), "
+                    "OUT/trajectories.npz (evaluation positions per epoch, episode and step), OUT/checkpoint.pt (the "
+                    "whole state after the last epoch, until the run ends) and at the end OUT/weights.pt (policy, "
+                    "Q-networks and VAE). A folder that holds a run is refused unless --resume or --overwrite.")
     p.add_argument("--env", default="nowall",
                    help="nowall, multiwall, multicolor, reach, push, multipush, nav-curriculum, robot-curriculum, "
                         "or a gymnasium id with the goal-image interface, module:Id to import module first "
@@ -46,6 +48,10 @@ def _add_train(subparsers) -> None:
     _add_elbo_args(p)
     _add_device_arg(p)
     p.add_argument("--out", type=Path, help="run folder (default: runs/ENV-MODE-PROFILE-sSEED)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the stopped run in OUT from its checkpoint, as if it had not stopped (give the "
+                        "arguments it was started with; --epochs may grow)")
+    p.add_argument("--overwrite", action="store_true", help="replace the run that OUT holds")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=_train)
 
@@ -80,7 +86,7 @@ def _train(args) -> None:
         fail(str(error))
     from rig import precision
     from rig.device import resolve
-    from rig.run_dir import RunWriter
+    from rig.run_dir import open_run
     from rig.trainer import NonFiniteLossError, train
 
     try:
@@ -91,24 +97,25 @@ def _train(args) -> None:
                   f"where it is slower than float32; running float32", file=sys.stderr)
         config = make_config(args.profile, **values, device=device, sac_bf16=bf16 or None, vae_bf16=bf16 or None)
         out = args.out or Path("runs") / f"{file_stem(args.env)}-{args.mode}-{args.profile}-s{args.seed}"
-        writer = RunWriter(out, config)
+        writer, resumed = open_run(out, config, args.resume, args.overwrite)
     except ValueError as error:
         fail(str(error))
     _print_start(config)
-    progress = _Progress(config.epochs, disable=args.quiet)
+    progress = _Progress(config.epochs, disable=args.quiet, done=resumed.epochs_done if resumed else 0)
 
     def callback(stats):
         writer(stats)
         progress(stats)
 
     try:
-        train(config, callback)
+        train(config, callback, checkpoint=writer.checkpoint, resume=resumed, weights=writer.weights)
     except NonFiniteLossError as error:
         progress.close()
         fail(f"{error}; epochs done are in {writer.out}", code=1)
     except KeyboardInterrupt:
         progress.close()
-        fail(f"interrupted; epochs done are in {writer.out}", code=130)
+        fail(f"interrupted; epochs done are in {writer.out}; --resume continues the run", code=130)
+    writer.finished()
     progress.close()
     print(f"wrote {writer.out}", file=sys.stderr)
 
@@ -116,11 +123,11 @@ def _train(args) -> None:
 class _Progress:
     """A bar over epochs showing the latest metrics."""
 
-    def __init__(self, epochs: int, disable: bool):
+    def __init__(self, epochs: int, disable: bool, done: int = 0):
         from tqdm import tqdm
 
         # disable=None: no bar where stderr is not a terminal (a log file gets no cursor moves)
-        self.bar = tqdm(total=epochs, unit="epoch", disable=disable or None, dynamic_ncols=True)
+        self.bar = tqdm(total=epochs, initial=done, unit="epoch", disable=disable or None, dynamic_ncols=True)
 
     def __call__(self, stats) -> None:
         self.bar.set_postfix(img_dist=f"{stats.image_distance:.2f}", goal_dist=f"{stats.goal_distance:.2f}",
@@ -168,6 +175,10 @@ def _add_worker_args(p) -> None:
     p.add_argument("--keep-checkpoints", action="store_true",
                    help="keep each trial's checkpoint (its whole state after its last epoch, in "
                         "ARTIFACTS/checkpoints/) when the trial ends; by default it is deleted then")
+    p.add_argument("--keep-weights", choices=("best", "all"), default="best",
+                   help="whose final policy, Q-networks and VAE stay in ARTIFACTS/weights/STUDY/trial-N.pt: the "
+                        "study's best trials' (the default; a Pareto front in a multi-objective study) or every "
+                        "COMPLETE trial's (about 2 MB each at quick)")
     _add_device_arg(p)
 
 
@@ -398,8 +409,10 @@ def _devices_and_storage(args, must_exist: bool):
 def _run_workers(target, names: list[str], args, devices) -> None:
     from harness.launch import default_threads, run_workers
 
+    from harness.storage import Keep
+
     sys.exit(run_workers(target, names, args.workers, args.threads or default_threads(args.workers), devices,
-                         args.keep_checkpoints))
+                         Keep(args.keep_checkpoints, args.keep_weights == "all")))
 
 
 def _dashboard(args) -> None:

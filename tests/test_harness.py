@@ -27,6 +27,7 @@ from harness.plan import PLAN_ATTR, StudyPlan
 from harness.prepare import prepare_tpe
 from harness.storage import resolve
 from rig import precision
+from rig.checkpoint import load_weights
 from rig.config import TrainConfig, make_config
 from rig.device import cpu_name
 from rig_autotune.cli import main as cli_main
@@ -112,6 +113,12 @@ def test_every_trial_records_its_epochs_costs_and_trajectories(smoke):
                                                            SMOKE.max_path_length + 1, 2)
                 assert trajectories["goal_positions"].shape == (SMOKE.epochs, SMOKE.eval_episodes, 2)
         assert len(seeds) == 8
+        # The best trial keeps its final networks (a replay's input, loaded with weights_only); the others' went.
+        [kept] = (Path(f"{smoke['db']}-artifacts") / "weights" / name).iterdir()
+        assert kept.name == f"trial-{study.best_trial.number}.pt"
+        weights = load_weights(kept)
+        assert json.loads(json.dumps(weights.config)) == study.best_trial.user_attrs["config"]
+        assert weights.epochs_done == SMOKE.epochs and all((weights.policy, weights.q, weights.q_target, weights.vae))
 
 
 def test_every_trial_of_both_searches_shares_one_pretrained_vae(smoke):

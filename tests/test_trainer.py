@@ -2,6 +2,7 @@ import csv
 import json
 import subprocess
 import sys
+import time
 
 import gymnasium as gym
 import numpy as np
@@ -10,6 +11,7 @@ import torch
 
 from rig import trainer as trainer_module
 from rig.buffer import LatentReplayBuffer
+from rig.checkpoint import CheckpointError, load_weights
 from rig.config import make_config
 from rig.envs import make_env
 from rig.run_dir import RunWriter
@@ -17,6 +19,7 @@ from rig.sac import SAC
 from rig.trainer import NonFiniteLossError, image_distance, train
 from rig.vae import ConvVAE, VAETrainer
 from rig_autotune import cli
+from studyrun import tree
 
 TIMING = {"explore_s", "update_s", "eval_s", "vae_s", "wall_s"}
 
@@ -67,6 +70,85 @@ def test_run_folder_contents(tmp_path, capsys):
     trajectories = np.load(tmp_path / "trajectories.npz")
     assert trajectories["positions"].shape == (3, 2, 51, 2)  # epochs, eval episodes, l + 1 steps, xy
     assert trajectories["goal_positions"].shape == (3, 2, 2)
+
+
+def test_a_finished_run_keeps_its_networks_and_no_checkpoint(tmp_path):
+    train_here("--profile", "smoke", "--out", str(tmp_path), "--quiet")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["config.json", "epochs.csv", "trajectories.npz", "weights.pt"]
+    weights = load_weights(tmp_path / "weights.pt")
+    assert json.loads(json.dumps(weights.config)) == json.loads((tmp_path / "config.json").read_text())
+    assert weights.epochs_done == 3
+    vae = ConvVAE(weights.config["latent_dim"])
+    vae.load_state_dict(weights.vae)  # the networks load into the modules the run trained
+    sac = trainer_module._new_sac(make_config("smoke"), action_dim=2)
+    for name in ("policy", "q", "q_target"):
+        getattr(sac, name).load_state_dict(getattr(weights, name))
+    torch.save({"format": 1, "config": {}}, tmp_path / "other.pt")
+    with pytest.raises(CheckpointError, match="is not a rig weights file of format 1"):
+        load_weights(tmp_path / "other.pt")
+
+
+FINISHED = "--out '{out}' holds a finished run; --resume continues a stopped run of the same settings, --overwrite " \
+           "replaces it"
+
+
+@pytest.mark.parametrize("args, message", [
+    ([], FINISHED),
+    (["--seed", "7"], FINISHED),
+    (["--resume"], "--resume: '{out}' holds a finished run; nothing to continue"),
+    (["--resume", "--overwrite"], "--resume continues the run in --out, --overwrite replaces it: give one of them"),
+])
+def test_a_folder_that_holds_a_run_is_refused_in_one_line_and_left_as_it_was(finished_run, args, message):
+    before = tree(finished_run)
+    result = run_cli("train", "--profile", "smoke", "--out", str(finished_run), "--quiet", *args)
+    assert (result.returncode, result.stderr) == (2, f"rig-autotune: error: {message.format(out=finished_run)}\n")
+    assert tree(finished_run) == before
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("finished")
+    assert run_cli("train", "--profile", "smoke", "--out", str(out), "--quiet").returncode == 0
+    return out
+
+
+def test_overwrite_replaces_a_run(tmp_path):
+    train_here("--profile", "smoke", "--epochs", "1", "--out", str(tmp_path), "--quiet")
+    train_here("--profile", "smoke", "--epochs", "2", "--seed", "5", "--out", str(tmp_path), "--quiet", "--overwrite")
+    assert [r["epoch"] for r in read_rows(tmp_path / "epochs.csv")] == ["0", "1"]
+    assert load_weights(tmp_path / "weights.pt").config["seed"] == 5
+
+
+def test_resume_continues_a_run_killed_mid_way_to_the_uninterrupted_runs_result(tmp_path):
+    """kill -9 once 2 of 6 epochs are written, then --resume: the same epochs (but their timings), positions and
+    final networks as a run never stopped, same seed, same CPU."""
+    args = ["train", "--profile", "smoke", "--epochs", "6", "--seed", "3", "--quiet"]
+    assert run_cli(*args, "--out", str(tmp_path / "whole")).returncode == 0
+    cut = tmp_path / "cut"
+    proc = subprocess.Popen([sys.executable, "-m", "rig_autotune", *args, "--out", str(cut)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    while proc.poll() is None and len(read_rows(cut / "epochs.csv") if (cut / "epochs.csv").exists() else ()) < 2:
+        time.sleep(0.01)
+    proc.kill()
+    proc.wait()
+    assert (cut / "checkpoint.pt").exists() and not (cut / "weights.pt").exists()  # stopped mid-way
+    again = run_cli(*args, "--out", str(cut))  # a rerun without --resume is refused, and says what to do
+    assert again.returncode == 2 and "holds a run stopped after" in again.stderr and "--resume" in again.stderr
+    other = run_cli("train", "--profile", "smoke", "--epochs", "6", "--seed", "4", "--quiet", "--out", str(cut), "--resume")
+    assert other.returncode == 2 and "holds a different run" in other.stderr and "seed 3, not 4" in other.stderr
+    resumed = run_cli(*args, "--out", str(cut), "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    assert not (cut / "checkpoint.pt").exists()
+    whole, parts = read_rows(tmp_path / "whole" / "epochs.csv"), read_rows(cut / "epochs.csv")
+    assert len(parts) == 6
+    assert [{k: v for k, v in r.items() if k not in TIMING} for r in whole] == \
+           [{k: v for k, v in r.items() if k not in TIMING} for r in parts]
+    with np.load(tmp_path / "whole" / "trajectories.npz") as a, np.load(cut / "trajectories.npz") as b:
+        assert all(np.array_equal(a[key], b[key]) for key in ("positions", "goal_positions"))
+    a, b = load_weights(tmp_path / "whole" / "weights.pt"), load_weights(cut / "weights.pt")
+    for name in ("vae", "policy", "q", "q_target"):
+        first, second = getattr(a, name), getattr(b, name)
+        assert first.keys() == second.keys() and all(torch.equal(first[k], second[k]) for k in first)
 
 
 def test_autotune_follows_the_previous_epochs_elbo():
