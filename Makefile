@@ -15,8 +15,13 @@ SEED    := 0
 # machines: torch's CPU build). --compile-bytecode: where PYTHONDONTWRITEBYTECODE is set (as on this project's
 # machines) every process would otherwise compile every module it imports (a fresh clone so had run a quarter of
 # the suite in 21 minutes).
-PIP = UV_FIND_LINKS="$$(echo $${PIP_FIND_LINKS:-$$($(VENV)/bin/pip config get global.find-links 2>/dev/null)} | tr ' ' ,)" \
-	$(VENV)/bin/uv pip install --python $(PY) --compile-bytecode --quiet
+# Every package at its version in LOCK (a constraints file: uv pip compile of pyproject.toml with every extra, for
+# Linux x86_64 and Python 3.11, torch's CPU build), so that a fresh machine gets the versions that made the committed
+# results, not whatever was released since (a new mujoco once made CI skip a whole test). `make lock` refreshes it
+# to the newest versions pyproject.toml allows: rerun the suite, and commit it with what it changed.
+LOCK := requirements.lock
+FIND_LINKS = UV_FIND_LINKS="$$(echo $${PIP_FIND_LINKS:-$$($(VENV)/bin/pip config get global.find-links 2>/dev/null)} | tr ' ' ,)"
+PIP = $(FIND_LINKS) $(VENV)/bin/uv pip install --python $(PY) --compile-bytecode --quiet --constraint $(LOCK)
 
 $(VENV)/bin/python:
 	python3 -m venv $(VENV)
@@ -24,20 +29,25 @@ $(VENV)/bin/python:
 $(VENV)/bin/uv: | $(VENV)/bin/python
 	$(VENV)/bin/pip install --quiet 'uv>=0.9'
 
-$(VENV)/.installed: pyproject.toml | $(VENV)/bin/uv
+$(VENV)/.installed: pyproject.toml $(LOCK) | $(VENV)/bin/uv
 	$(PIP) -e '.[test]'
 	touch $@
 
 # Ray Tune for `make pbt` and its test; `make test` takes it too, so that the suite runs tests/test_pbt.py.
-$(VENV)/.pbt: pyproject.toml | $(VENV)/bin/uv
+$(VENV)/.pbt: pyproject.toml $(LOCK) | $(VENV)/bin/uv
 	$(PIP) -e '.[test,pbt]'
 	touch $@ $(VENV)/.installed
 
-$(VENV)/.bench: pyproject.toml | $(VENV)/bin/uv
+$(VENV)/.bench: pyproject.toml $(LOCK) | $(VENV)/bin/uv
 	$(PIP) -e '.[test,bench]'
 	touch $@ $(VENV)/.installed
 
 venv: $(VENV)/.installed bytecode
+
+.PHONY: lock
+lock: | $(VENV)/bin/uv
+	$(FIND_LINKS) $(VENV)/bin/uv pip compile pyproject.toml --all-extras --python $(PY) --quiet \
+		--custom-compile-command 'make lock' --output-file $(LOCK)
 
 # The project's own modules as bytecode. Where PYTHONDONTWRITEBYTECODE is set (as on this project's machines)
 # Python caches none itself, so every process (each study worker) compiled what it imports
