@@ -16,6 +16,8 @@ from pathlib import Path
 
 import torch
 
+from rig.errors import one_line
+
 FORMAT = 1
 """the layout of the file; a file of another layout is refused"""
 TMP_SUFFIX = ".tmp"
@@ -122,9 +124,3 @@ def _load(path: Path, kind: type, what: str):
         raise CheckpointError(f"{what} {str(path)!r} is not a rig {what} of format {FORMAT}")
     del stored["format"]
     return kind(**stored)
-
-
-def one_line(error: BaseException) -> str:
-    """The error's type and the first line of its message."""
-    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
-    return f"{type(error).__name__}: {lines[0]}" if lines else type(error).__name__

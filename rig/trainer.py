@@ -24,10 +24,11 @@ import torch
 
 from rig.autotune import Counts, epoch_counts
 from rig.buffer import LatentReplayBuffer
-from rig.checkpoint import CheckpointError, RunWeights, TrainerState, one_line, save, save_weights
+from rig.checkpoint import CheckpointError, RunWeights, TrainerState, save, save_weights
 from rig.config import TrainConfig
 from rig.device import frames_device
 from rig.envs import FRAME_SHAPE, env_schedule, make_env
+from rig.errors import one_line
 from rig.pretrain_cache import Pretrained, PretrainCache, key
 from rig.sac import SAC
 from rig.vae import ConvVAE, ElboTerms, VAETrainer

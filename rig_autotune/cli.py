@@ -408,7 +408,6 @@ def _devices_and_storage(args, must_exist: bool):
 
 def _run_workers(target, names: list[str], args, devices) -> None:
     from harness.launch import default_threads, run_workers
-
     from harness.storage import Keep
 
     sys.exit(run_workers(target, names, args.workers, args.threads or default_threads(args.workers), devices,

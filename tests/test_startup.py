@@ -17,7 +17,7 @@ try:
 except SystemExit as stop:
     print("exit", stop.code, sorted(m for m in {heavy} if m in sys.modules))
 """
-SUBCOMMANDS = ("train", "calibrate", "study", "worker", "confirm", "pbt", "dashboard")
+SUBCOMMANDS = ("train", "calibrate", "study", "worker", "confirm", "pbt", "dashboard", "report")
 
 
 def run(module: str, *args: str) -> tuple[str, str]:

@@ -13,6 +13,7 @@ import gymnasium as gym
 import numpy as np
 
 from rig.conventions import IMAGE_SHAPE
+from rig.errors import one_line
 
 MAX_PATH_LENGTH = 50
 
@@ -93,7 +94,7 @@ def _import_env_module(module: str, name: str) -> None:
                 raise
             importlib.import_module(module)
     except Exception as error:  # noqa: BLE001 - the user's module: not found, a syntax error, whatever it raises
-        raise ValueError(f"env {name!r}: cannot import module {module!r}: {_first_line(error)}") from None
+        raise ValueError(f"env {name!r}: cannot import module {module!r}: {one_line(error)}") from None
 
 
 def file_stem(name: str) -> str:
@@ -127,7 +128,7 @@ def check_goal_interface(name: str) -> None:
         except ValueError:  # resolve_env_id's own line
             raise
         except Exception as error:  # noqa: BLE001 - the user's env constructor
-            raise ValueError(f"env {name!r} cannot be made: {_first_line(error)}") from None
+            raise ValueError(f"env {name!r} cannot be made: {one_line(error)}") from None
         try:
             missing = _interface_problems(env)
         finally:
@@ -146,7 +147,7 @@ def _interface_problems(env: gym.Env) -> list[str]:
     try:
         obs, info = env.reset(seed=0)
     except Exception as error:  # noqa: BLE001 - the user's env
-        return [*missing, f"reset(seed=0) raises {_first_line(error)}"]
+        return [*missing, f"reset(seed=0) raises {one_line(error)}"]
     if not missing:  # the space is right: what reset returns must be too
         missing += _not_image("the observation at reset", obs)
     missing += _not_image("info['goal_image'] at reset", info.get("goal_image", _ABSENT))
@@ -154,7 +155,7 @@ def _interface_problems(env: gym.Env) -> list[str]:
         actions.seed(0)
         *_, info = env.step(actions.sample())
     except Exception as error:  # noqa: BLE001 - the user's env
-        return [*missing, f"step() raises {_first_line(error)}"]
+        return [*missing, f"step() raises {one_line(error)}"]
     absent = [key for key in GOAL_STEP_KEYS if key not in info]
     if absent:
         missing.append(f"{', '.join(f'info[{key!r}]' for key in absent)} at every step")
@@ -179,11 +180,6 @@ def _not_image(what: str, value) -> list[str]:
     if np.shape(value) != FRAME_SHAPE or getattr(value, "dtype", None) != np.uint8:
         return [f"{what} a 48x48x3 uint8 array (it has shape {np.shape(value)} {getattr(value, 'dtype', type(value).__name__)})"]
     return []
-
-
-def _first_line(error: BaseException) -> str:
-    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
-    return f"{type(error).__name__}: {lines[0]}" if lines else type(error).__name__
 
 
 def make_env(name: str, max_path_length: int = MAX_PATH_LENGTH, **kwargs) -> gym.Env:
