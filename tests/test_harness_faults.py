@@ -19,7 +19,7 @@ from optuna.trial import TrialState
 from harness import storage as storage_module
 from harness import worker
 from harness.prepare import prepare_tpe
-from harness.storage import resolve
+from harness.storage import Keep, resolve
 from rig import checkpoint as checkpoints
 from rig.config import TrainConfig, make_config
 from rig.trainer import EpochStats, train
@@ -285,7 +285,7 @@ def test_an_unreadable_checkpoint_is_said_in_one_line_and_the_trial_starts_over(
     checkpoint = target.checkpoints / name / "trial-0.pt"
     checkpoint.parent.mkdir(parents=True)
     checkpoint.write_bytes(b"PK\x03\x04 a zip cut short")
-    worker.work(target, [name], threads=1, keep_checkpoints=True)
+    worker.work(target, [name], threads=1, keep=Keep(checkpoints=True))
     [said] = [line for line in capsys.readouterr().out.splitlines() if "cannot be read" in line]
     assert said.endswith("it starts from the beginning") and "trial 0" in said
     [trial] = study_of(target.url, name).get_trials()
