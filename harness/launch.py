@@ -339,6 +339,7 @@ def serve_dashboard(target: StorageTarget, port: int) -> None:
         try:
             probe.bind(("127.0.0.1", port))
         except OSError as error:
-            raise ValueError(f"--port {port}: 127.0.0.1:{port} is taken ({error.strerror}); give another port") from None
+            raise ValueError(f"--port {port}: 127.0.0.1:{port} is taken ({error.strerror}); "
+                             "give another port") from None
     print(f"optuna-dashboard on {target.shown}: http://127.0.0.1:{port}", file=sys.stderr)
     optuna_dashboard.run_server(target.open(), host="127.0.0.1", port=port, artifact_store=target.artifact_store())

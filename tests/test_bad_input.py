@@ -91,8 +91,8 @@ def test_a_dashboard_on_a_port_in_use_is_one_line_exit_2(tmp_path):
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         port = taken.getsockname()[1]
-        result = subprocess.run([sys.executable, *RIG, "dashboard", "--port", str(port), "--db", str(tmp_path / "a.db")],
-                                capture_output=True, text=True, timeout=120, cwd=ROOT)
+        args = ["dashboard", "--port", str(port), "--db", str(tmp_path / "a.db")]
+        result = subprocess.run([sys.executable, *RIG, *args], capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert result.returncode == 2
     assert result.stderr == (f"rig-autotune: error: --port {port}: 127.0.0.1:{port} is taken (Address already in use); "
                              "give another port\n")

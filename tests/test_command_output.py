@@ -49,7 +49,8 @@ def test_report_is_a_subcommand_that_hands_on_its_arguments(capsys):
     with pytest.raises(SystemExit) as stopped:
         cli_main(["report", "--profile", "nosuch"])
     err = capsys.readouterr().err
-    assert stopped.value.code == 2 and "argument --profile: invalid choice: 'nosuch'" in err and len(err.splitlines()) == 1
+    assert stopped.value.code == 2 and len(err.splitlines()) == 1
+    assert "argument --profile: invalid choice: 'nosuch'" in err
     with pytest.raises(SystemExit) as stopped:  # any other subcommand refuses what it does not know
         cli_main(["train", "--profile", "smoke", "--nosuch"])
     assert stopped.value.code == 2 and "unrecognized arguments: --nosuch" in capsys.readouterr().err

@@ -471,11 +471,11 @@ def _other_sqlite(path):
 
 
 @pytest.mark.parametrize("args, prepare, message", [
-    (["study", "--env", "nosuch", "--db", "{tmp}/a.db"], None, "rig-autotune: error: argument --env: invalid choice"),
+    (["study", "--env", "nosuch", "--db", "{tmp}/a.db"], None, "rig-autotune: error: unknown env 'nosuch'"),
     # an env of rig/ without a study definition is refused with the list of those that have one, and only those
     (["study", "--env", "multicolor", "--db", "{tmp}/a.db"], None,
-     "invalid choice: 'multicolor' (choose from 'multipush', 'multiwall', 'nav-curriculum', 'nowall', 'push', "
-     "'robot-curriculum')"),
+     "no study definition for env 'multicolor' (studies/multicolor.py); defined: multipush, multiwall, "
+     "nav-curriculum, nowall, push, robot-curriculum, or a gymnasium id (module:Id) with the goal interface"),
     (["study", "--trials", "0", "--db", "{tmp}/a.db"], None, "argument --trials: must be >= 1, got 0"),
     (["study", "--objectives", "foo", "--db", "{tmp}/a.db"], None, "--objectives 'foo': choose distance, or"),
     (["study", "--objectives", "cost,distance", "--db", "{tmp}/a.db"], None, "--objectives 'cost,distance'"),

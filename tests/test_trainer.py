@@ -134,7 +134,8 @@ def test_resume_continues_a_run_killed_mid_way_to_the_uninterrupted_runs_result(
     assert (cut / "checkpoint.pt").exists() and not (cut / "weights.pt").exists()  # stopped mid-way
     again = run_cli(*args, "--out", str(cut))  # a rerun without --resume is refused, and says what to do
     assert again.returncode == 2 and "holds a run stopped after" in again.stderr and "--resume" in again.stderr
-    other = run_cli("train", "--profile", "smoke", "--epochs", "6", "--seed", "4", "--quiet", "--out", str(cut), "--resume")
+    other = run_cli("train", "--profile", "smoke", "--epochs", "6", "--seed", "4", "--quiet", "--out", str(cut),
+                    "--resume")
     assert other.returncode == 2 and "holds a different run" in other.stderr and "seed 3, not 4" in other.stderr
     resumed = run_cli(*args, "--out", str(cut), "--resume")
     assert resumed.returncode == 0, resumed.stderr

@@ -74,7 +74,8 @@ LACKING = {
     "NoSuccess": ("    def _info(self):\n        return {k: v for k, v in super()._info().items() if k != 'success'}\n",
                   "info['success'] at every step"),
     "Position3": ("    def _info(self):\n        return {**super()._info(), 'position': np.zeros(3)}\n",
-                  "info['position'] and info['goal_position'] vectors of one length >= 2 (they have shapes (3,), (2,))"),
+                  "info['position'] and info['goal_position'] vectors of one length >= 2 "
+                  "(they have shapes (3,), (2,))"),
 }
 
 

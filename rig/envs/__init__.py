@@ -178,7 +178,8 @@ def _not_image(what: str, value) -> list[str]:
     if value is _ABSENT:
         return [what]
     if np.shape(value) != FRAME_SHAPE or getattr(value, "dtype", None) != np.uint8:
-        return [f"{what} a 48x48x3 uint8 array (it has shape {np.shape(value)} {getattr(value, 'dtype', type(value).__name__)})"]
+        dtype = getattr(value, "dtype", type(value).__name__)
+        return [f"{what} a 48x48x3 uint8 array (it has shape {np.shape(value)} {dtype})"]
     return []
 
 
