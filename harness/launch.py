@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -26,7 +27,7 @@ from tqdm import tqdm
 from harness import devices as worker_devices
 from harness.args import STORAGE_VAR
 from harness.plan import StudyPlan, Tally
-from harness.storage import StorageTarget, load_study
+from harness.storage import Keep, StorageTarget, load_study
 from rig.config import describe, make_config
 
 THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
@@ -50,7 +51,7 @@ def default_threads(workers: int) -> int:
 
 
 def run_workers(target: StorageTarget, names: list[str], workers: int, threads: int,
-                devices: list[worker_devices.WorkerDevice] | None = None, keep_checkpoints: bool = False) -> int:
+                devices: list[worker_devices.WorkerDevice] | None = None, keep: Keep = Keep()) -> int:
     """Runs `workers` worker processes (fewer where fewer trials are left) on the studies until all are
     done, worker i on devices[i] (default: the CPU); the exit code: 0 when every study reached its budget, 1
     when not, 128 + the signal after Ctrl-C (130), SIGTERM or SIGHUP, and after a drain (SIGUSR1) that left
@@ -73,7 +74,7 @@ def run_workers(target: StorageTarget, names: list[str], workers: int, threads: 
     started = datetime.now()
     progress = _Progress(studies, plans, workers)
     with _stop_signals() as received, drain_signal() as drained:
-        pool = _Pool(target, names, threads, devices, keep_checkpoints)
+        pool = _Pool(target, names, threads, devices, keep)
         try:
             while not received and pool.poll(lambda: all(_tally(studies[n]).finished(p) for n, p in plans.items())):
                 if drained and not pool.draining:
@@ -152,11 +153,13 @@ class _Pool:
     is started again while the studies are unfinished, up to RESPAWNS times per worker."""
 
     def __init__(self, target: StorageTarget, names: list[str], threads: int,
-                 devices: list[worker_devices.WorkerDevice], keep_checkpoints: bool):
-        self._command = [sys.executable, "-m", "harness.worker", "--artifacts", str(target.artifacts),
+                 devices: list[worker_devices.WorkerDevice], keep: Keep):
+        # -P: the current folder stays off the import path (a folder there named like a package would hide it)
+        self._command = [sys.executable, "-P", "-m", "harness.worker", "--artifacts", str(target.artifacts),
                          "--threads", str(threads), "--parent", str(os.getpid())] + \
                         [arg for name in names for arg in ("--study", name)] + \
-                        (["--keep-checkpoints"] if keep_checkpoints else [])
+                        (["--keep-checkpoints"] if keep.checkpoints else []) + \
+                        (["--keep-all-weights"] if keep.all_weights else [])
         # The URL in the environment, not in argv: a password there would show in every user's `ps`.
         self._env = {**os.environ, STORAGE_VAR: target.url, **{var: str(threads) for var in THREAD_VARS}}
         self._devices = devices
@@ -327,7 +330,16 @@ def _report_time(studies: dict[str, optuna.Study], started: datetime, workers: i
 
 def serve_dashboard(target: StorageTarget, port: int) -> None:
     """optuna-dashboard on the storage, bound to 127.0.0.1, in this process: its command line takes the
-    storage URL only as an argument, which would show a password in every user's `ps`."""
+    storage URL only as an argument, which would show a password in every user's `ps`. ValueError with one
+    line if the port is taken (the server would say so in a traceback, after its first lines)."""
     import optuna_dashboard
 
+    with socket.socket() as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the server binds: a closed port is free
+        try:
+            probe.bind(("127.0.0.1", port))
+        except OSError as error:
+            raise ValueError(f"--port {port}: 127.0.0.1:{port} is taken ({error.strerror}); "
+                             "give another port") from None
+    print(f"optuna-dashboard on {target.shown}: http://127.0.0.1:{port}", file=sys.stderr)
     optuna_dashboard.run_server(target.open(), host="127.0.0.1", port=port, artifact_store=target.artifact_store())

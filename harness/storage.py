@@ -23,6 +23,8 @@ from optuna.artifacts import FileSystemArtifactStore
 from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
 from optuna.storages._rdb.models import BaseModel as _OptunaTables
 
+from rig.envs import file_stem
+
 if TYPE_CHECKING:  # torch: imported by the workers that train, not by every command that opens a storage
     from rig.pretrain_cache import PretrainCache
 
@@ -34,6 +36,8 @@ MAX_RETRIES = 3
 """a trial whose worker died is retried this often, then given up (and TPE samples a new one)"""
 LOCK_TIMEOUT_S = 300
 """how long a worker waits for the claim lock, held for milliseconds, before it gives up with an error"""
+WEIGHTS = "weights"
+"""the artifact folder's subfolder of the finished trials' networks"""
 PRETRAINED = "pretrained"
 """the artifact folder's subfolder of pretrained VAEs (rig.pretrain_cache)"""
 CHECKPOINTS = "checkpoints"
@@ -116,6 +120,12 @@ class StorageTarget:
         folder, so that workers on other machines that share it resume each other's trials."""
         return self.artifacts / CHECKPOINTS
 
+    @property
+    def weights(self) -> Path:
+        """Folder of the finished trials' networks, `<study>/trial-<number>.pt` (rig.checkpoint.RunWeights): the
+        best trials' (Keep.all_weights: every COMPLETE trial's), what a replay of a trial's policy loads."""
+        return self.artifacts / WEIGHTS
+
     def pretrain_cache(self) -> PretrainCache:
         """Pretrained VAEs shared by the study's trials, beside their artifacts (derived data: safe to delete)."""
         from rig.pretrain_cache import PretrainCache
@@ -176,6 +186,18 @@ class ClaimLock:
                 connection.execute(sqlalchemy.text("SELECT pg_advisory_unlock(:key)"), {"key": _LOCK_KEY})
 
 
+@dataclass(frozen=True)
+class Keep:
+    """What the workers keep in the artifact folder once a trial has ended."""
+
+    checkpoints: bool = False
+    """every trial's checkpoint (its whole state, mostly the buffer's frames); else deleted once the trial has ended
+    for good"""
+    all_weights: bool = False
+    """every COMPLETE trial's weights; else only those of the study's best trials (best_trials: the best, or a
+    multi-objective study's Pareto front)"""
+
+
 def resolve(env: str | None, db: str | None, url: str | None, artifacts: str | None,
             must_exist: bool) -> StorageTarget:
     """The storage named by --db or --storage (default `default_db(env)`), validated; ValueError with one
@@ -208,10 +230,11 @@ def resolve(env: str | None, db: str | None, url: str | None, artifacts: str | N
 
 
 def default_db(name: str) -> Path:
-    """`<name>.db` in the current folder: the default storage of env `name`'s studies (and of E1's), as
-    results/<profile>/ holds them, never inside the installed package. Not in a folder of its own: one
-    named like a package (studies/) would hide that package from `python -m` there, in an editable install."""
-    return Path(f"{name}.db")
+    """`<name>.db` in the current folder (a user's `module:ns/Id` as rig.envs.file_stem writes it): the default
+    storage of env `name`'s studies (and of E1's), as results/<profile>/ holds them, never inside the installed
+    package. Not in a folder of its own: one named like a package (studies/) would hide that package from
+    `python -m` there, in an editable install."""
+    return Path(f"{file_stem(name)}.db")
 
 
 def local_dbs() -> list[Path]:

@@ -30,7 +30,7 @@ def check_device_name(name: str) -> None:
 class TrainConfig:
     # --- run ---
     env: str = "nowall"
-    """a short env name or a curriculum of rig.envs, or a registered gymnasium id with the goal-image interface"""
+    """a short env name or a curriculum of rig.envs, or a gymnasium id with the goal-image interface (module:Id imports module first)"""
     mode: Mode = "autotune"
     """autotune: N_e, N_b, N_theta from xi * (-beta-ELBO); fixed: plain RIG with n_e, n_b, n_theta"""
     seed: int = 0

@@ -12,6 +12,7 @@ import argparse
 import math
 import os
 import sys
+from importlib.metadata import version
 from pathlib import Path
 
 import studies
@@ -29,8 +30,10 @@ PLAN = "harness.plan:StudyPlan"
 def _add_train(subparsers) -> None:
     p = subparsers.add_parser(
         "train", help="train one RIG-SAC run and write its folder",
-        description="Train RIG-SAC once. Writes OUT/config.json, OUT/epochs.csv (a row per epoch) and "
-                    "OUT/trajectories.npz (evaluation positions per epoch, episode and step).")
+        description="Train RIG-SAC once. Writes OUT/config.json, OUT/epochs.csv (a row per epoch), "
+                    "OUT/trajectories.npz (evaluation positions per epoch, episode and step), OUT/checkpoint.pt (the "
+                    "whole state after the last epoch, until the run ends) and at the end OUT/weights.pt (policy, "
+                    "Q-networks and VAE). A folder that holds a run is refused unless --resume or --overwrite.")
     _add_env_arg(p)
     p.add_argument("--mode", choices=("autotune", "fixed"), default="autotune", help=field_help(TrainConfig, "mode"))
     p.add_argument("--xi", type=float, help=field_help(TrainConfig, "xi"))
@@ -46,6 +49,10 @@ def _add_train(subparsers) -> None:
     _add_elbo_args(p)
     _add_device_arg(p)
     p.add_argument("--out", type=Path, help="run folder (default: runs/ENV-MODE-PROFILE-sSEED)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the stopped run in OUT from its checkpoint, as if it had not stopped (give the "
+                        "arguments it was started with; --epochs may grow)")
+    p.add_argument("--overwrite", action="store_true", help="replace the run that OUT holds")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=_train)
 
@@ -69,7 +76,7 @@ def _add_device_arg(p) -> None:
 
 
 def _train(args) -> None:
-    from rig.envs import env_schedule
+    from rig.envs import env_schedule, file_stem
 
     fixed_counts = {"n_e": args.n_e, "n_b": args.n_b, "n_theta": args.n_theta}
     if args.mode == "autotune" and any(v is not None for v in fixed_counts.values()):
@@ -85,7 +92,7 @@ def _train(args) -> None:
         fail(str(error))
     from rig import precision
     from rig.device import resolve
-    from rig.run_dir import RunWriter
+    from rig.run_dir import open_run
     from rig.trainer import NonFiniteLossError, train
 
     try:
@@ -95,25 +102,26 @@ def _train(args) -> None:
             print(f"--bf16: {device} does not compute bfloat16 natively (on a CPU: no AMX or AVX-512 BF16), "
                   f"where it is slower than float32; running float32", file=sys.stderr)
         config = make_config(args.profile, **values, device=device, sac_bf16=bf16 or None, vae_bf16=bf16 or None)
-        out = args.out or Path("runs") / f"{args.env}-{args.mode}-{args.profile}-s{args.seed}"
-        writer = RunWriter(out, config)
+        out = args.out or Path("runs") / f"{file_stem(args.env)}-{args.mode}-{args.profile}-s{args.seed}"
+        writer, resumed = open_run(out, config, args.resume, args.overwrite)
     except ValueError as error:
         fail(str(error))
     _print_start(config)
-    progress = _Progress(config.epochs, disable=args.quiet)
+    progress = _Progress(config.epochs, disable=args.quiet, done=resumed.epochs_done if resumed else 0)
 
     def callback(stats):
         writer(stats)
         progress(stats)
 
     try:
-        train(config, callback)
+        train(config, callback, checkpoint=writer.checkpoint, resume=resumed, weights=writer.weights)
     except NonFiniteLossError as error:
         progress.close()
         fail(f"{error}; epochs done are in {writer.out}", code=1)
     except KeyboardInterrupt:
         progress.close()
-        fail(f"interrupted; epochs done are in {writer.out}", code=130)
+        fail(f"interrupted; epochs done are in {writer.out}; --resume continues the run", code=130)
+    writer.finished()
     progress.close()
     print(f"wrote {writer.out}", file=sys.stderr)
 
@@ -121,11 +129,11 @@ def _train(args) -> None:
 class _Progress:
     """A bar over epochs showing the latest metrics."""
 
-    def __init__(self, epochs: int, disable: bool):
+    def __init__(self, epochs: int, disable: bool, done: int = 0):
         from tqdm import tqdm
 
         # disable=None: no bar where stderr is not a terminal (a log file gets no cursor moves)
-        self.bar = tqdm(total=epochs, unit="epoch", disable=disable or None, dynamic_ncols=True)
+        self.bar = tqdm(total=epochs, initial=done, unit="epoch", disable=disable or None, dynamic_ncols=True)
 
     def __call__(self, stats) -> None:
         self.bar.set_postfix(img_dist=f"{stats.image_distance:.2f}", goal_dist=f"{stats.goal_distance:.2f}",
@@ -145,9 +153,12 @@ def _print_start(config) -> None:
 
 
 def _add_study_env_arg(p, default: str | None = "nowall", help: str = "(default: nowall)") -> None:
-    """--env, one of the envs with a definition in studies/, the list that --help and the refusals show."""
-    p.add_argument("--env", default=default, choices=studies.ENVS, metavar="ENV",
-                   help=f"an env with a study definition in studies/: {', '.join(studies.ENVS)} {help}")
+    """--env, one of the envs with a definition in studies/, the list that --help and the refusals show, or a
+    user's env (the handlers check it with rig.envs.env_schedule)."""
+    p.add_argument("--env", default=default, metavar="ENV",
+                   help=f"an env with a study definition in studies/: {', '.join(studies.ENVS)}, or a gymnasium id "
+                        f"(module:Id imports module first) with the goal interface, which takes the paper's search "
+                        f"spaces {help}")
 
 
 def _add_storage_args(p, default: str) -> None:
@@ -170,6 +181,10 @@ def _add_worker_args(p) -> None:
     p.add_argument("--keep-checkpoints", action="store_true",
                    help="keep each trial's checkpoint (its whole state after its last epoch, in "
                         "ARTIFACTS/checkpoints/) when the trial ends; by default it is deleted then")
+    p.add_argument("--keep-weights", choices=("best", "all"), default="best",
+                   help="whose final policy, Q-networks and VAE stay in ARTIFACTS/weights/STUDY/trial-N.pt: the "
+                        "study's best trials' (the default; a Pareto front in a multi-objective study) or every "
+                        "COMPLETE trial's (about 2 MB each at quick)")
     _add_device_arg(p)
 
 
@@ -401,9 +416,10 @@ def _devices_and_storage(args, must_exist: bool):
 
 def _run_workers(target, names: list[str], args, devices) -> None:
     from harness.launch import default_threads, run_workers
+    from harness.storage import Keep
 
     sys.exit(run_workers(target, names, args.workers, args.threads or default_threads(args.workers), devices,
-                         args.keep_checkpoints))
+                         Keep(args.keep_checkpoints, args.keep_weights == "all")))
 
 
 def _dashboard(args) -> None:
@@ -414,7 +430,6 @@ def _dashboard(args) -> None:
         db = args.db or (None if args.env or args.storage else str(latest_db()))
         target = resolve(args.env, db, args.storage, args.artifacts, must_exist=True)
         target.check_artifacts()
-        print(f"optuna-dashboard on {target.shown}: http://127.0.0.1:{args.port}", file=sys.stderr)
         serve_dashboard(target, args.port)
     except ValueError as error:
         fail(str(error))
@@ -484,12 +499,29 @@ def _calibrate(args) -> None:
               "(--elbo-convention) and the profile's bounds before a study", file=sys.stderr)
 
 
-SUBCOMMANDS = (_add_train, _add_calibrate, _add_study, _add_worker, _add_confirm, _add_pbt, _add_dashboard)
+def _add_report(subparsers) -> None:
+    p = subparsers.add_parser(
+        "report", help="the figures and REPORT.md from the study DBs (rig-autotune report --help)", add_help=False,
+        description="python -m reports, run as a subcommand: the current folder cannot hide its packages (python -m "
+                    "puts it first on the import path, where a folder named studies/ would be taken for the package)")
+    p.set_defaults(run=_report, passes_on=True)  # its arguments are python -m reports's (main hands them on)
+
+
+def _report(args) -> None:
+    import runpy
+
+    sys.argv = ["rig-autotune report", *args.passed_on]
+    runpy.run_module("reports", run_name="__main__")
+
+
+SUBCOMMANDS = (_add_train, _add_calibrate, _add_study, _add_worker, _add_confirm, _add_pbt, _add_dashboard,
+               _add_report)
 """each adds one subcommand, in the order `--help` lists them"""
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="rig-autotune", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"rig-autotune {version('rig-autotune')}")
     subparsers = parser.add_subparsers(dest="command", required=True)
     for add in SUBCOMMANDS:
         add(subparsers)
@@ -497,7 +529,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> None:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args, rest = parser.parse_known_args(argv)
+    if rest and not getattr(args, "passes_on", False):
+        parser.error(f"unrecognized arguments: {' '.join(rest)}")
+    args.passed_on = rest
     args.run(args)
 
 

@@ -28,6 +28,7 @@ from harness.prepare import prepare_tpe
 from harness.records import open_catalog
 from harness.storage import resolve
 from rig import precision
+from rig.checkpoint import load_weights
 from rig.config import TrainConfig, make_config
 from rig.device import cpu_name
 from rig_autotune.cli import main as cli_main
@@ -112,6 +113,12 @@ def test_every_trial_records_its_epochs_costs_and_trajectories(smoke):
                                                            SMOKE.max_path_length + 1, 2)
                 assert trajectories["goal_positions"].shape == (SMOKE.epochs, SMOKE.eval_episodes, 2)
         assert len(seeds) == 8
+        # The best trial keeps its final networks (a replay's input, loaded with weights_only); the others' went.
+        [kept] = (Path(f"{smoke['db']}-artifacts") / "weights" / name).iterdir()
+        assert kept.name == f"trial-{study.best_trial.number}.pt"
+        weights = load_weights(kept)
+        assert json.loads(json.dumps(weights.config)) == study.best_trial.user_attrs["config"]
+        assert weights.epochs_done == SMOKE.epochs and all((weights.policy, weights.q, weights.q_target, weights.vae))
 
 
 def test_every_trial_of_both_searches_shares_one_pretrained_vae(smoke):
@@ -464,11 +471,11 @@ def _other_sqlite(path):
 
 
 @pytest.mark.parametrize("args, prepare, message", [
-    (["study", "--env", "nosuch", "--db", "{tmp}/a.db"], None, "rig-autotune: error: argument --env: invalid choice"),
+    (["study", "--env", "nosuch", "--db", "{tmp}/a.db"], None, "rig-autotune: error: unknown env 'nosuch'"),
     # an env of rig/ without a study definition is refused with the list of those that have one, and only those
     (["study", "--env", "multicolor", "--db", "{tmp}/a.db"], None,
-     "invalid choice: 'multicolor' (choose from 'multipush', 'multiwall', 'nav-curriculum', 'nowall', 'push', "
-     "'robot-curriculum')"),
+     "no study definition for env 'multicolor' (studies/multicolor.py); defined: multipush, multiwall, "
+     "nav-curriculum, nowall, push, robot-curriculum, or a gymnasium id (module:Id) with the goal interface"),
     (["study", "--trials", "0", "--db", "{tmp}/a.db"], None, "argument --trials: must be >= 1, got 0"),
     (["study", "--objectives", "foo", "--db", "{tmp}/a.db"], None, "--objectives 'foo': choose distance, or"),
     (["study", "--objectives", "cost,distance", "--db", "{tmp}/a.db"], None, "--objectives 'cost,distance'"),
