@@ -5,6 +5,7 @@ why; no worker outlives its parent; no stored trial is lost."""
 
 import os
 import signal
+import sqlite3
 import subprocess
 import sys
 import threading
@@ -111,6 +112,25 @@ def test_a_worker_killed_at_any_point_leaves_a_trial_that_is_retried(tmp_path, p
     assert_budget_met_with_the_victim_retried(target, dead, budget=2)
 
 
+def suspend_outside_a_write(pid: int, db) -> None:
+    """SIGSTOP `pid` at a moment when it holds no write lock on SQLite file `db`: a worker asleep in the middle
+    of a transaction (its heartbeat's, an epoch's report) blocks every other writer until it wakes, which
+    SQLite cannot help and is not what the test is about (a loaded machine made that moment likelier)."""
+    for _ in range(100):
+        os.kill(pid, signal.SIGSTOP)
+        probe = sqlite3.connect(db, timeout=0)
+        try:
+            probe.execute("BEGIN IMMEDIATE")
+            probe.rollback()
+            return
+        except sqlite3.OperationalError:  # locked: let it finish that transaction
+            os.kill(pid, signal.SIGCONT)
+            time.sleep(0.05)
+        finally:
+            probe.close()
+    raise AssertionError(f"worker {pid} held the database's write lock at every try")
+
+
 def test_a_worker_suspended_past_the_grace_goes_on_with_the_next_trial(tmp_path):
     # A laptop asleep, a VM paused: another worker fails the silent trial; the sleeper wakes up and tells it.
     db = tmp_path / "faults.db"
@@ -119,7 +139,7 @@ def test_a_worker_suspended_past_the_grace_goes_on_with_the_next_trial(tmp_path)
     running = running_trials(db, NAME, parent, epochs=range(1, SMOKE.epochs))
     assert running, "no trial was seen running"
     victim = running[0]
-    os.kill(worker_pid(victim), signal.SIGSTOP)
+    suspend_outside_a_write(worker_pid(victim), db)
     try:
         deadline = time.monotonic() + 240
         while study_of(sqlite_url(db), NAME).trials[victim.number].state == TrialState.RUNNING:

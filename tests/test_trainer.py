@@ -11,7 +11,7 @@ import torch
 
 from rig import trainer as trainer_module
 from rig.buffer import LatentReplayBuffer
-from rig.checkpoint import CheckpointError, load_weights
+from rig.checkpoint import FORMAT, CheckpointError, load_weights
 from rig.config import make_config
 from rig.envs import make_env
 from rig.run_dir import RunWriter
@@ -84,7 +84,7 @@ def test_a_finished_run_keeps_its_networks_and_no_checkpoint(tmp_path):
     for name in ("policy", "q", "q_target"):
         getattr(sac, name).load_state_dict(getattr(weights, name))
     torch.save({"format": 1, "config": {}}, tmp_path / "other.pt")
-    with pytest.raises(CheckpointError, match="is not a rig weights file of format 1"):
+    with pytest.raises(CheckpointError, match=f"is not a rig weights file of format {FORMAT}"):
         load_weights(tmp_path / "other.pt")
 
 
