@@ -102,7 +102,7 @@ class SAC:
         self.log_alpha = torch.zeros(1, device=self.device, requires_grad=True)
         self.target_entropy = -float(action_dim)
         self.gamma, self.tau, self.bf16 = gamma, tau, bool(bf16)
-        # One Adam over three groups: one step a update instead of three (each step costs Python overhead).
+        # One Adam over three groups: one step an update instead of three (each step costs Python overhead).
         self.optimizer = torch.optim.Adam([{"params": self.policy.parameters(), "lr": policy_lr},
                                            {"params": self.q.parameters(), "lr": q_lr},
                                            {"params": [self.log_alpha], "lr": alpha_lr}], fused=True)
@@ -115,7 +115,7 @@ class SAC:
                 "log_alpha": self.log_alpha.detach().clone(), "optimizer": self.optimizer.state_dict()}
 
     def load_state_dict(self, state: dict) -> None:
-        """In place, so the parameter lists the optimisers and the Polyak step hold stay valid."""
+        """In place, so the parameter lists the optimiser and the Polyak step hold stay valid."""
         for name in ("policy", "q", "q_target"):
             getattr(self, name).load_state_dict(state[name])
         with torch.no_grad():
