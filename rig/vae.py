@@ -101,6 +101,23 @@ class _ClampStraightThrough(torch.autograd.Function):
         return grad
 
 
+class _ClampedSquaredError(torch.autograd.Function):
+    """sum (clamp(raw, 0, 1) - x)^2 with the clamp's gradient passed straight through: d/d raw = 2 (x_hat - x).
+    In three passes over the images and one back, each in raw's layout (mse_loss's backward zero-fills a
+    gradient in another layout, which the convolution's backward then copies)."""
+
+    @staticmethod
+    def forward(ctx, raw: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        error = raw.clamp(0.0, 1.0).sub_(x)
+        ctx.save_for_backward(error)
+        return error.square().sum()
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> tuple[torch.Tensor, None]:
+        (error,) = ctx.saved_tensors
+        return error * (2.0 * grad), None
+
+
 class ConvVAE(nn.Module):
     """`bf16`: the convolutions and the hidden linear layers in bfloat16 (rig.precision); the heads of
     q(z|x), the decoder's output, L and every weight stay float32. L moves by well under 1% (tests).
@@ -159,11 +176,13 @@ class ConvVAE(nn.Module):
 
     def decode_subpixel(self, z: torch.Tensor) -> torch.Tensor:
         """x_hat in `to_subpixel_tensor`'s layout, clamped to [0, 1] with a straight-through gradient."""
+        return _ClampStraightThrough.apply(self._decode_subpixel_raw(z))
+
+    def _decode_subpixel_raw(self, z: torch.Tensor) -> torch.Tensor:
         with precision.bfloat16(z.device, self.bf16):
             h = self.decoder[:-1](z)
             weight, bias = subpixel_kernel(self.decoder[-1])
-            raw = F.conv2d(h, weight, bias, padding=weight.shape[-1] - 1).float()
-        return _ClampStraightThrough.apply(raw)
+            return F.conv2d(h, weight, bias, padding=weight.shape[-1] - 1).float()
 
     def forward(self, x: torch.Tensor, sample: bool = True):
         mu, logvar = self.encode(x)
@@ -174,9 +193,11 @@ class ConvVAE(nn.Module):
         x = to_tensor(frames, self.device)
         mu, logvar = self.encode(x)
         z = self.latent(mu, logvar, sample)
-        if self.fast:
-            return elbo_terms(to_subpixel_tensor(frames, self.upscale, self.device), self.decode_subpixel(z), mu, logvar)
-        return elbo_terms(x, self.decode(z), mu, logvar)
+        if not self.fast:
+            return elbo_terms(x, self.decode(z), mu, logvar)
+        target = to_subpixel_tensor(frames, self.upscale, self.device)
+        sse = _ClampedSquaredError.apply(self._decode_subpixel_raw(z), target) / len(target)
+        return sse, kl_divergence(mu, logvar)
 
     @property
     def device(self) -> torch.device:
@@ -197,9 +218,12 @@ def elbo_terms(x: torch.Tensor, x_hat: torch.Tensor, mu: torch.Tensor,
                logvar: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """(SSE, KL), each a mean over the batch's images."""
     sse = F.mse_loss(x_hat, x, reduction="sum") / len(x)  # -log p(x|z) of a unit Gaussian, up to constants
-    # KL(N(mu, sigma^2) || N(0, I)) = 1/2 sum_j (mu_j^2 + sigma_j^2 - log sigma_j^2 - 1)
-    kl = 0.5 * (mu.pow(2) + logvar.exp() - logvar - 1.0).sum(dim=1).mean()
-    return sse, kl
+    return sse, kl_divergence(mu, logvar)
+
+
+def kl_divergence(mu: torch.Tensor, logvar: torch.Tensor) -> torch.Tensor:
+    """KL(N(mu, sigma^2) || N(0, I)) = 1/2 sum_j (mu_j^2 + sigma_j^2 - log sigma_j^2 - 1), mean over the batch."""
+    return 0.5 * (mu.pow(2) + logvar.exp() - logvar - 1.0).sum(dim=1).mean()
 
 
 class VAETrainer:
