@@ -111,7 +111,8 @@ report: venv
 # the command in its environment, so that neither make's echo nor `ps` shows a password). Reruns
 # resume and never pass the budget. `worker` joins STUDY (names, space-separated) from another machine;
 # `confirm` runs the confirmation study once both TPE studies are done (METHODS=optuna-best-fixed,optuna-best-xi:
-# only those of its methods, the rest on a rerun without it); `dashboard` serves optuna-dashboard
+# only those of its methods, the rest on a rerun without it); `sensitivity` runs E5, the paper's counts against the
+# three limited baselines at SEEDS seeds (default 10), and needs no study first; `dashboard` serves optuna-dashboard
 # on 127.0.0.1:PORT. OBJECTIVES=distance,cost (or distance,cpu) makes multi-objective TPE studies of their
 # own, <env>-<mode>-mo-cost-<profile>, minimising the image distance and the run's gradient updates + env
 # steps (or CPU seconds); `make report` draws their Pareto fronts. BF16=1 creates studies whose trials run
@@ -124,6 +125,7 @@ report: venv
 # end, as the methods compare at equal budgets.
 MODE    := both
 METHODS :=
+SEEDS   :=
 OBJECTIVES :=
 BF16    :=
 FORCE   :=
@@ -134,9 +136,9 @@ STORAGE :=
 STUDY   :=
 PORT    := 8080
 WHERE    = $(if $(DB),--db '$(DB)')
-.PHONY: study worker confirm dashboard
+.PHONY: study worker confirm sensitivity dashboard
 ifneq ($(STORAGE),)
-study worker confirm dashboard report: export RIG_AUTOTUNE_STORAGE = $(STORAGE)
+study worker confirm sensitivity dashboard report: export RIG_AUTOTUNE_STORAGE = $(STORAGE)
 endif
 study: venv system-deps
 	$(VENV)/bin/rig-autotune study --env '$(ENV)' --mode '$(MODE)' --profile '$(PROFILE)' --workers '$(WORKERS)' \
@@ -149,6 +151,10 @@ worker: venv system-deps
 confirm: venv system-deps
 	$(VENV)/bin/rig-autotune confirm --env '$(ENV)' --profile '$(PROFILE)' --workers '$(WORKERS)' \
 		$(if $(OBJECTIVES),--objectives '$(OBJECTIVES)') $(if $(BF16),--bf16) $(if $(METHODS),--methods '$(METHODS)') $(WHERE)
+
+sensitivity: venv system-deps
+	$(VENV)/bin/rig-autotune sensitivity --env '$(ENV)' --profile '$(PROFILE)' --workers '$(WORKERS)' \
+		$(if $(SEEDS),--seeds '$(SEEDS)') $(if $(BF16),--bf16) $(WHERE)
 
 dashboard: venv
 	$(VENV)/bin/rig-autotune dashboard --port '$(PORT)' $(if $(GIVEN_ENV),--env '$(GIVEN_ENV)') $(WHERE)

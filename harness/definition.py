@@ -23,6 +23,11 @@ PBT_METHOD = "pbt"
 """the members of a population-based training run over the fixed counts (harness.pbt)"""
 PBT_BEST = "pbt-best"
 """the confirmation runs of the PBT study's best member: its lineage's counts of every epoch, replayed"""
+PAPER_COUNTS = "paper-counts"
+"""the sensitivity runs (E5) of the paper's Optuna-selected fixed counts of the env (its PaperResult.counts)"""
+DEFAULT_COUNTS = "default-counts"
+"""the sensitivity runs (E5) of the paper's default fixed counts (DEFAULT_FIXED), for an env the paper selected none
+for (a user's env, the curricula)"""
 
 
 @dataclass(frozen=True)
@@ -37,9 +42,13 @@ class Counts:
     """gradient updates per epoch"""
 
 
+DEFAULT_FIXED = Counts(n_e=TrainConfig.n_e, n_b=TrainConfig.n_b, n_theta=TrainConfig.n_theta)
+"""the paper's default fixed counts, TrainConfig's: 3,000, 300,000, 3,000"""
+
+
 @dataclass(frozen=True)
 class Baseline:
-    """A fixed-mode method of the confirmation runs with hand-picked counts."""
+    """A fixed-mode method of the confirmation or sensitivity runs with hand-picked counts."""
 
     name: str
     """the method user attribute of its trials, e.g. 'limited-buffer'"""
@@ -104,6 +113,14 @@ class StudyDefinition:
                 raise ValueError(f"studies/{self.env}.py: {name} must be a range 0 < low <= high, got {low, high}")
         if self.trials < 1 or self.epochs < 1 or self.objective_epochs < 1 or not self.confirm_seeds:
             raise ValueError(f"studies/{self.env}.py: trials, epochs, objective_epochs and confirm_seeds must be >= 1")
+
+
+def sensitivity_methods(definition: StudyDefinition) -> tuple[Baseline, ...]:
+    """E5's methods, at the same seeds: the paper's selected counts of the env (its default counts where it has
+    none), then the three limited baselines."""
+    reference = Baseline(PAPER_COUNTS, definition.paper.counts) if definition.paper else \
+        Baseline(DEFAULT_COUNTS, DEFAULT_FIXED)
+    return reference, *LIMITED_BASELINES
 
 
 def count_scale(profile: str) -> float:

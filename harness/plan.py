@@ -18,7 +18,7 @@ from harness.choices import Pruner
 from harness.definition import Mode, StudyDefinition, scaled_epochs
 from rig.envs import file_stem
 
-Kind = Literal["tpe", "confirm", "pbt"]
+Kind = Literal["tpe", "confirm", "sensitivity", "pbt"]
 
 PLAN_ATTR = "plan"
 
@@ -32,16 +32,16 @@ class StudyPlan:
     """The resolved settings of one study; every field is stored with it."""
 
     kind: Kind
-    """tpe: TPE samples new trials up to the budget; confirm: only the planned (enqueued) runs; pbt: a
-    population's members, recorded by harness.pbt when it ends (no worker runs them)"""
+    """tpe: TPE samples new trials up to the budget; confirm and sensitivity (E5): only the planned (enqueued) runs;
+    pbt: a population's members, recorded by harness.pbt when it ends (no worker runs them)"""
     env: str
     """short env name"""
     profile: str
     """the profile of every trial's config"""
     mode: Mode | None
-    """tpe: the mode searched; confirm: None (each planned run carries its mode); pbt: fixed"""
+    """tpe: the mode searched; confirm, sensitivity: None (each planned run carries its mode); pbt: fixed"""
     budget: int
-    """tpe: COMPLETE trials wanted; confirm: the number of planned runs; pbt: the population"""
+    """tpe: COMPLETE trials wanted; confirm, sensitivity: the number of planned runs; pbt: the population"""
     seed: int
     """TPE trial k trains with seed + k; the j-th worker to join seeds its sampler with seed + j"""
     epochs: int
@@ -64,7 +64,7 @@ class StudyPlan:
     vae_seed: int | None = None
     """tpe and pbt: every trial's (member's) VAE pretrains with this seed, one pretraining for the whole
     search (common random numbers: trials differ by their parameters and run seed, not by their VAE); None:
-    each run's own seed (confirmation runs, which pretrain per seed)"""
+    each run's own seed (confirmation and sensitivity runs, which pretrain per seed)"""
     bf16: bool = False
     """every trial runs the SAC's and the VAE's hidden layers in bfloat16 (rig.precision), so every worker's
     device must compute it natively"""
@@ -136,7 +136,8 @@ class StudyPlan:
 
 
 def study_name(env: str, mode_or_confirm: str, profile: str, objectives: tuple[str, ...] = DISTANCE_ONLY) -> str:
-    """`<env>-fixed-<profile>`, `<env>-autotune-<profile>`, `<env>-confirm-<profile>` and `<env>-pbt-<profile>`; a multi-objective
+    """`<env>-fixed-<profile>`, `<env>-autotune-<profile>`, `<env>-confirm-<profile>`, `<env>-sensitivity-<profile>` and
+    `<env>-pbt-<profile>`; a multi-objective
     study `<env>-<mode>-mo-<cost>-<profile>` (e.g. nowall-fixed-mo-cost-quick), so that it never shares a
     name, and so a DB entry, with the single-objective study of the same space. A user's env `module:ns/Id` as
     `module-ns-Id` (rig.envs.file_stem): the names make folders and files (checkpoints, figures)."""

@@ -1,5 +1,5 @@
-"""Creates (or finds) the studies before any worker starts: the two TPE studies, and the confirmation
-study with its planned runs. Reruns find what exists and add only what is missing.
+"""Creates (or finds) the studies before any worker starts: the two TPE studies, and the confirmation and
+sensitivity (E5) studies with their planned runs. Reruns find what exists and add only what is missing.
 
 A multi-objective TPE study (distance and a cost) is a study of its own name (harness.plan.study_name)
 with one direction per objective and the objectives' names as metric names, which optuna-dashboard
@@ -8,23 +8,24 @@ shows on its Pareto-front plot. Its workers sample with Optuna's multi-objective
 Before workers start on a search over xi, `check_xi_range` pretrains the search's shared VAE (which its
 trials then find in the cache) and refuses a search whose xi range the clips mostly decide.
 
-Confirmation runs are enqueued trials (`enqueue_trial`): their parameters are fixed, their user
-attributes say method, mode and seed, and the workers take them as WAITING trials; TPE never samples
-in a confirmation study.
+Confirmation and sensitivity runs are enqueued trials (`enqueue_trial`, one function for both:
+`_prepare_planned`): their parameters are fixed, their user attributes say method, mode and seed, and the
+workers take them as WAITING trials; TPE never samples in such a study.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import sys
+from dataclasses import dataclass
 
 import optuna
 from optuna.trial import TrialState
 
 from harness.choices import OBJECTIVES, Pruner
 from harness.definition import (GIVEN, OPTUNA_BEST, PBT_BEST, PBT_METHOD, Counts, Mode, StudyDefinition, count_scale,
-                                scaled_epochs)
-from harness.plan import DISTANCE_ONLY, PLAN_ATTR, StudyPlan, Tally, study_name
+                                scaled_epochs, sensitivity_methods)
+from harness.plan import DISTANCE_ONLY, PLAN_ATTR, Kind, StudyPlan, Tally, study_name
 from harness.storage import StorageTarget, load_study
 from rig.config import REGIME_PROFILES, make_config
 
@@ -78,6 +79,20 @@ def xi_range_line(neg_elbo: float, plan: StudyPlan) -> str:
     return line
 
 
+@dataclass(frozen=True)
+class PlannedMethod:
+    """A method of a planned study (confirmation, sensitivity): what it runs at each seed."""
+
+    method: str
+    """the method user attribute of its runs"""
+    mode: Mode
+    """fixed or autotune"""
+    params: dict
+    """its trials' parameters: N_e, N_b, N_theta in the paper's units, or xi"""
+    schedule: list[list[int]] | None = None
+    """a replayed PBT lineage's counts of every epoch (paper units), else None"""
+
+
 def prepare_confirm(target: StorageTarget, definition: StudyDefinition, profile: str, seeds: int,
                     heartbeat_s: int, bf16: bool = False, methods: tuple[str, ...] = ()) -> str:
     """The confirmation study's name, with every planned run enqueued: for each seed, the best values of
@@ -93,19 +108,38 @@ def prepare_confirm(target: StorageTarget, definition: StudyDefinition, profile:
         names = OPTUNA_BEST
         values = {mode: _best_params(storage, study_name(definition.env, mode, profile), definition, profile)
                   for mode in ("fixed", "autotune")}
-    planned = [(names[mode], mode, values[mode], None) for mode in ("fixed", "autotune")]
-    planned += [(b.name, "fixed", _params(b.counts), None) for b in definition.baselines]
+    planned = [PlannedMethod(names[mode], mode, values[mode]) for mode in ("fixed", "autotune")]
+    planned += [PlannedMethod(b.name, "fixed", _params(b.counts)) for b in definition.baselines]
     pbt = _pbt_best(storage, definition, profile)
-    planned += [(PBT_BEST, "fixed", *pbt)] if pbt is not None else []
-    unknown = [m for m in methods if m not in {p[0] for p in planned}]
+    planned += [PlannedMethod(PBT_BEST, "fixed", *pbt)] if pbt is not None else []
+    unknown = [m for m in methods if m not in {p.method for p in planned}]
     if unknown:
         raise ValueError(f"--methods {','.join(unknown)}: the confirmation of {definition.env} here runs "
-                         f"{', '.join(p[0] for p in planned)}")
-    runs = [{"method": method, "mode": mode, "seed": seed, "params": params, "schedule": schedule}
-            for seed in definition.confirm_seeds[:seeds] for method, mode, params, schedule in planned
-            if not methods or method in methods]
-    name = study_name(definition.env, "confirm", profile)
-    plan = StudyPlan.create(definition, "confirm", None, profile, len(runs), heartbeat_s, bf16=bf16)
+                         f"{', '.join(p.method for p in planned)}")
+    return _prepare_planned(target, storage, definition, "confirm", profile, seeds, heartbeat_s, bf16,
+                            [p for p in planned if not methods or p.method in methods])
+
+
+def prepare_sensitivity(target: StorageTarget, definition: StudyDefinition, profile: str, seeds: int,
+                        heartbeat_s: int, bf16: bool = False) -> str:
+    """The sensitivity study's name (E5), with every planned run enqueued: for each seed, the paper's selected
+    counts of the env (its default counts where the paper selected none) and each limited baseline
+    (harness.definition.sensitivity_methods). It needs no other study first."""
+    planned = [PlannedMethod(b.name, "fixed", _params(b.counts)) for b in sensitivity_methods(definition)]
+    return _prepare_planned(target, target.open(), definition, "sensitivity", profile, seeds, heartbeat_s, bf16,
+                            planned)
+
+
+def _prepare_planned(target: StorageTarget, storage, definition: StudyDefinition, kind: Kind, profile: str,
+                     seeds: int, heartbeat_s: int, bf16: bool, planned: list[PlannedMethod]) -> str:
+    """Study `<env>-<kind>-<profile>`'s name, created once with its plan: a run of each planned method at each of
+    the definition's first `seeds` confirmation seeds (paired across methods), enqueued where the study lacks it.
+    A rerun with more seeds or methods raises the budget; one whose method would now run other values is
+    refused."""
+    runs = [{"method": p.method, "mode": p.mode, "seed": seed, "params": p.params, "schedule": p.schedule}
+            for seed in definition.confirm_seeds[:seeds] for p in planned]
+    name = study_name(definition.env, kind, profile)
+    plan = StudyPlan.create(definition, kind, None, profile, len(runs), heartbeat_s, bf16=bf16)
     with target.lock().held():
         stored = _stored_plan(storage, name, plan)
         if stored is None:
@@ -123,9 +157,8 @@ def prepare_confirm(target: StorageTarget, definition: StudyDefinition, profile:
                 study.enqueue_trial(run["params"], user_attrs=attrs)
             elif (_planned_params(trial), trial.user_attrs.get("schedule")) != (run["params"], run["schedule"]):
                 ran = _described(_planned_params(trial), trial.user_attrs.get("schedule"))
-                raise ValueError(f"study {name} already ran {run['method']} with {ran}, but the best "
-                                 f"is now {_described(run['params'], run['schedule'])}; use another --db to confirm "
-                                 f"the new values")
+                raise ValueError(f"study {name} already ran {run['method']} with {ran}, but it would now run "
+                                 f"{_described(run['params'], run['schedule'])}; use another --db for the new values")
         if stored is not None and stored.budget < len(runs):  # --seeds or --methods adds runs
             study.set_user_attr(PLAN_ATTR, dataclasses.replace(stored, budget=len(runs)).to_attr())
             _say_budget(name, stored.budget, len(runs), "planned runs")

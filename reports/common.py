@@ -7,9 +7,11 @@ behind it (reports.claims tests them); epochs are counted from 0 as the trainer 
 
 from __future__ import annotations
 
+import gc
 from dataclasses import dataclass
 
 import numpy as np
+from statsmodels.stats.multitest import multipletests
 
 from harness.definition import GIVEN, LIMITED_BASELINES, OPTUNA_BEST, PBT_BEST, PBT_METHOD, count_scale
 from harness.records import Catalog, Run, StudyRef, sample_std
@@ -25,6 +27,28 @@ DISTANCE_LABEL = f"eval image distance to goal, lower is better\n({DISTANCE_UNIT
 COUNT_SERIES = (("n_e", "N_e", "env steps / epoch"), ("n_b", "N_b", "buffer capacity (transitions)"),
                 ("n_theta", "N_θ", "gradient updates / epoch"))
 """(series key, name, axis label) of each of the three counts"""
+
+
+ALPHA = 0.05
+"""the level of every test of the claims and tables, its p Holm-adjusted over a claim's cases or a table's family"""
+
+
+def holm(pvalues: list[float]) -> tuple[list[bool], list[float]]:
+    """Which of `pvalues` Holm's step-down rejects at ALPHA, and the Holm-adjusted p-values."""
+    # statsmodels' Holm ends with gc.collect(), a full collection of this process's heap (137 ms a call where torch,
+    # Optuna and matplotlib are loaded); frozen objects are left out of it.
+    gc.freeze()
+    try:
+        reject, adjusted, _, _ = multipletests(pvalues, alpha=ALPHA, method="holm")
+    finally:
+        gc.unfreeze()
+    return list(reject), list(adjusted)
+
+
+def paired(a: dict, b: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The values of the seeds both `a` and `b` (seed -> value) have, in seed order."""
+    seeds = sorted(set(a) & set(b))
+    return np.array([a[s] for s in seeds], dtype=float), np.array([b[s] for s in seeds], dtype=float)
 
 
 class MissingData(Exception):

@@ -102,3 +102,8 @@ def percent(share: float | None) -> str:
 
 def share(count: int, epochs: int) -> str:
     return percent(count / epochs if epochs else None)
+
+
+def p_text(p: float) -> str:
+    """A p-value as the claims' evidence and the tables write it."""
+    return "< 0.001" if p < 0.001 else f"{p:.3f}" if p < 0.1 else f"{p:.2f}"

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from harness.definition import GIVEN, LIMITED_BASELINES, OPTUNA_BEST, PBT_BEST, PBT_METHOD, TPE_METHODS
+from harness.definition import (DEFAULT_COUNTS, GIVEN, LIMITED_BASELINES, OPTUNA_BEST, PAPER_COUNTS, PBT_BEST,
+                                PBT_METHOD, TPE_METHODS)
 
 LABELS: dict[str, str] = {
     OPTUNA_BEST["autotune"]: "Optuna + auto-tuning (best ξ)",
@@ -13,6 +14,8 @@ LABELS: dict[str, str] = {
     GIVEN["fixed"]: "fixed counts (given N_e, N_b, N_θ)",
     TPE_METHODS["autotune"]: "TPE trials over ξ",
     TPE_METHODS["fixed"]: "TPE trials over N_e, N_b, N_θ",
+    PAPER_COUNTS: "the paper's selected counts",
+    DEFAULT_COUNTS: "the paper's default counts",
     **{b.name: b.name.replace("-", " ") for b in LIMITED_BASELINES},  # REPORT.md gives their counts
 }
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import studies
 from harness.args import STORAGE_VAR, OneLineParser, comma_names, fail, port, positive
 from harness.choices import OBJECTIVES, PRUNERS
-from harness.definition import StudyDefinition
+from harness.definition import DEFAULT_FIXED, StudyDefinition
 from harness.helptext import add_profile, field_doc, field_help
 from rig.config import TrainConfig, describe, make_config
 from rig.envs import CURRICULA, ENV_IDS
@@ -264,6 +264,27 @@ def _add_confirm(subparsers) -> None:
     p.set_defaults(run=_confirm)
 
 
+def _add_sensitivity(subparsers) -> None:
+    p = subparsers.add_parser(
+        "sensitivity", help="E5: the paper's counts against the three limited baselines, per seed",
+        description="Whether ENV's objective at PROFILE responds to N_e, N_b and N_theta at all, before a search: "
+                    "create <env>-sensitivity-<profile> with a run per seed (the confirmation seeds, paired across "
+                    "methods) of the paper's Optuna-selected fixed counts for ENV (for an env the paper selected none "
+                    f"for, a user's or a curriculum: its default fixed counts, N_e {DEFAULT_FIXED.n_e:,}, N_b "
+                    f"{DEFAULT_FIXED.n_b:,}, N_theta {DEFAULT_FIXED.n_theta:,}) and "
+                    "of each limited baseline, scaled to the profile as the confirmation runs are, and run workers "
+                    "on it. Needs no other study. `make report` tabulates each baseline's paired effect on the final "
+                    "image distance; C3's equivalence counts only where its margin is below the smallest effect.")
+    _add_study_env_arg(p)
+    add_profile(p)
+    p.add_argument("--seeds", type=positive, help="runs per method (default: the definition's, 10)")
+    _add_bf16_arg(p)
+    _add_heartbeat_arg(p)
+    _add_worker_args(p)
+    _add_storage_args(p, "ENV.db")
+    p.set_defaults(run=_sensitivity)
+
+
 def _add_pbt(subparsers) -> None:
     p = subparsers.add_parser(
         "pbt", help="population-based training over the fixed counts (a third method; needs .[pbt])",
@@ -374,7 +395,6 @@ def _worker(args) -> None:
 
 def _confirm(args) -> None:
     from harness.choices import parse_objectives
-    from rig.envs import env_schedule
 
     try:
         if len(parse_objectives(args.objectives)) > 1:
@@ -382,11 +402,7 @@ def _confirm(args) -> None:
             raise ValueError(f"--objectives {args.objectives}: confirm runs the best trials of the single-objective "
                              "studies; a multi-objective study has a Pareto front instead (make report draws it): "
                              "train a point of it with `rig-autotune train`")
-        env_schedule(args.env)
-        definition = studies.load(args.env)
-        seeds = args.seeds or len(definition.confirm_seeds)
-        if seeds > len(definition.confirm_seeds):
-            raise ValueError(f"--seeds {seeds}: the study definition of {args.env} defines {len(definition.confirm_seeds)} seeds")
+        definition, seeds = _planned_env(args)
     except ValueError as error:
         fail(str(error))
     from harness.prepare import prepare_confirm  # Optuna: once the arguments are good
@@ -395,6 +411,35 @@ def _confirm(args) -> None:
         # With given values (the curricula) nothing needs to exist before; otherwise the TPE studies do.
         devices, target = _devices_and_storage(args, must_exist=definition.given is None)
         name = prepare_confirm(target, definition, args.profile, seeds, args.heartbeat, args.bf16, args.methods)
+    except ValueError as error:
+        fail(str(error))
+    _run_workers(target, [name], args, devices)
+
+
+def _planned_env(args) -> tuple[StudyDefinition, int]:
+    """The definition of a planned study's env (confirm, sensitivity) and its seeds, checked; ValueError with one
+    line."""
+    from rig.envs import env_schedule
+
+    env_schedule(args.env)
+    definition = studies.load(args.env)
+    seeds = args.seeds or len(definition.confirm_seeds)
+    if seeds > len(definition.confirm_seeds):
+        raise ValueError(f"--seeds {seeds}: the study definition of {args.env} defines {len(definition.confirm_seeds)} "
+                         f"seeds")
+    return definition, seeds
+
+
+def _sensitivity(args) -> None:
+    try:
+        definition, seeds = _planned_env(args)
+    except ValueError as error:
+        fail(str(error))
+    from harness.prepare import prepare_sensitivity  # Optuna: once the arguments are good
+
+    try:
+        devices, target = _devices_and_storage(args, must_exist=False)
+        name = prepare_sensitivity(target, definition, args.profile, seeds, args.heartbeat, args.bf16)
     except ValueError as error:
         fail(str(error))
     _run_workers(target, [name], args, devices)
@@ -514,8 +559,8 @@ def _report(args) -> None:
     runpy.run_module("reports", run_name="__main__")
 
 
-SUBCOMMANDS = (_add_train, _add_calibrate, _add_study, _add_worker, _add_confirm, _add_pbt, _add_dashboard,
-               _add_report)
+SUBCOMMANDS = (_add_train, _add_calibrate, _add_study, _add_worker, _add_confirm, _add_sensitivity, _add_pbt,
+               _add_dashboard, _add_report)
 """each adds one subcommand, in the order `--help` lists them"""
 
 

@@ -3,12 +3,13 @@
 The experiments run in order at one profile; a rerun resumes where the last one stopped. Each step is one of
 the project's own commands, which also works on its own and itself resumes: E1 (`python -m
 experiments.elbo_diversity`), the regime at this profile (`python -m experiments.elbo_regime`: L through
-one autotune run per env, for the report's comparison with the paper profile's), then per env of E2 the two TPE studies (`rig-autotune study`) and the
-confirmation runs (`rig-autotune confirm`, whose push runs also give E3's coverage), then the curricula of E4
-(`rig-autotune confirm` on their given values), then `python -m reports`. A step whose trials are all stored
-is skipped. Before each step a line gives the plan's progress in trials and an ETA: each step's trials left
-times the CPU seconds of one, measured on its stored trials or, before any is stored, the profile's measured
-cost (TRIAL_COSTS), over the cores that its workers use.
+one autotune run per env, for the report's comparison with the paper profile's), then per env of E2 the two TPE
+studies (`rig-autotune study`), the confirmation runs (`rig-autotune confirm`, whose push runs also give E3's
+coverage) and E5, the paper's counts against the limited baselines (`rig-autotune sensitivity`), then the
+curricula of E4 (`rig-autotune confirm` on their given values), then `python -m reports`. A step whose trials
+are all stored is skipped. Before each step a line gives the plan's progress in trials and an ETA: each step's
+trials left times the CPU seconds of one, measured on its stored trials or, before any is stored, the profile's
+measured cost (TRIAL_COSTS), over the cores that its workers use.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from optuna.trial import TrialState
 import studies
 from experiments import elbo_diversity
 from harness.args import OneLineParser, fail, positive
-from harness.definition import scaled_epochs
+from harness.definition import scaled_epochs, sensitivity_methods
 from harness.helptext import add_profile
 from harness.launch import DRAIN_SIGNAL, clock, drain_signal
 from harness.plan import StudyPlan, Tally, study_name
@@ -114,13 +115,18 @@ def plan(profile: str, out: Path, workers: int, envs: tuple[str, ...] = E2_ENVS,
                           ("rig_autotune", "study", "--env", env, *run_args, "--db", str(db), *shrink), db,
                           (study_name(env, "fixed", profile), study_name(env, "autotune", profile)), 2 * budget,
                           trial_cpu_s, drains=True))
-        steps.append(_confirm(f"E2 {env}: best fixed, best xi and the limited baselines per seed", env, db,
+        steps.append(_planned(f"E2 {env}: best fixed, best xi and the limited baselines per seed", "confirm", env, db,
                               run_args, seeds, runs, profile, trial_cpu_s))
+        steps.append(_planned(f"E5 {env}: the paper's counts against the limited baselines per seed", "sensitivity",
+                              env, db, run_args, seeds,
+                              (seeds or len(definition.confirm_seeds)) * len(sensitivity_methods(definition)),
+                              profile, trial_cpu_s))
     for curriculum in curricula:
         definition, db = studies.load(curriculum), out / f"{curriculum}.db"
         runs = (seeds or len(definition.confirm_seeds)) * (2 + len(definition.baselines))
-        steps.append(_confirm(f"E4 {curriculum}: the paper's xi against fixed counts", curriculum, db, run_args,
-                              seeds, runs, profile, cost and cost.epoch_s * scaled_epochs(definition, profile)))
+        steps.append(_planned(f"E4 {curriculum}: the paper's xi against fixed counts", "confirm", curriculum, db,
+                              run_args, seeds, runs, profile,
+                              cost and cost.epoch_s * scaled_epochs(definition, profile)))
     # Every DB in `out` too: a plan run in parts (--envs push) reports on what the earlier parts stored.
     dbs = sorted({str(step.db) for step in steps} | {str(db) for db in out.glob("*.db")})
     steps.append(Step("the report", ("reports", "--profile", profile, "--out", str(out), "--db", *dbs,
@@ -129,11 +135,12 @@ def plan(profile: str, out: Path, workers: int, envs: tuple[str, ...] = E2_ENVS,
     return tuple(steps)
 
 
-def _confirm(name: str, env: str, db: Path, run_args: tuple[str, ...], seeds: int | None, runs: int,
+def _planned(name: str, kind: str, env: str, db: Path, run_args: tuple[str, ...], seeds: int | None, runs: int,
              profile: str, trial_cpu_s: float | None) -> Step:
-    command = ("rig_autotune", "confirm", "--env", env, *run_args, "--db", str(db),
+    """The step of a planned study: `rig-autotune confirm` or `rig-autotune sensitivity` (its kind)."""
+    command = ("rig_autotune", kind, "--env", env, *run_args, "--db", str(db),
                *(("--seeds", str(seeds)) if seeds else ()))
-    return Step(name, command, db, (study_name(env, "confirm", profile),), runs, trial_cpu_s, drains=True)
+    return Step(name, command, db, (study_name(env, kind, profile),), runs, trial_cpu_s, drains=True)
 
 
 @dataclass(frozen=True)

@@ -1,27 +1,32 @@
-"""reports.claims and the regime gatherers on small synthetic DBs: trials added with optuna.create_trial and the
-user attributes the harness, E1 and experiments.elbo_regime store, their numbers chosen so that every claim's
-rule comes out each way it can (reproduced, not reproduced, inconclusive, partly), and the regime's shares
-and interpolated L are what the trials say."""
+"""reports.claims and the regime and sensitivity gatherers on small synthetic DBs: trials added with
+optuna.create_trial and the user attributes the harness, E1 and experiments.elbo_regime store, their numbers chosen
+so that every claim's rule comes out each way it can (reproduced, not reproduced, inconclusive, partly), C3's
+equivalence is refused where a limited baseline would pass it too, and the regime's shares, the interpolated L and
+E5's effects are what the trials say."""
 
 from __future__ import annotations
 
 import dataclasses
+import re
 from pathlib import Path
 
 import numpy as np
 import optuna
 import pytest
-from optuna.distributions import CategoricalDistribution
+from optuna.distributions import CategoricalDistribution, IntDistribution
 from optuna.trial import TrialState
 
 from experiments import elbo_diversity as e1, elbo_regime
-from harness.definition import LIMITED_BASELINES
+from harness.definition import (DEFAULT_COUNTS, LIMITED_BASELINES, PAPER_COUNTS, Baseline, Counts, StudyDefinition,
+                                sensitivity_methods)
 from harness.plan import PLAN_ATTR, StudyPlan, study_name
 from harness.records import open_catalog
 from reports.build import build
-from reports.claims import INCONCLUSIVE, NOT_REPRODUCED, PARTLY, REPRODUCED, gather_claims
+from reports.claims import INCONCLUSIVE, NOT_REPRODUCED, PARTLY, REPRODUCED, Claim, gather_claims
+from reports.claims.performance import equivalence
 from reports.figures.elbo_regime import RegimeStage, gather_elbo_regime
 from reports.figures.regime import Bounds, gather_regime
+from reports.figures.sensitivity import gather_sensitivity
 from rig.config import make_config
 from rig.envs import CURRICULA
 from studies import load
@@ -46,9 +51,9 @@ def _add(study: optuna.Study, value: float | None, attrs: dict, params: dict | N
 
 
 def _harness_run(study, method: str, seed: int, value: float, n_e, n_b, distance, cost: dict | None = None,
-                 env=None, **attrs) -> None:
+                 env=None, params: dict | None = None, **attrs) -> None:
     """A confirmation run as harness.objective records it; its buffer holds what it collected (the warm-up's
-    steps, then its env steps, spread evenly over the epochs) up to N_b."""
+    steps, then its env steps, spread evenly over the epochs) up to N_b. `params`: its planned counts."""
     mode = "autotune" if method.endswith("xi") else "fixed"
     steps = (cost or {}).get("env_steps", 0)
     env_steps = np.linspace(steps / len(n_e), steps, len(n_e))
@@ -60,13 +65,28 @@ def _harness_run(study, method: str, seed: int, value: float, n_e, n_b, distance
     cost = {"env_steps": steps, "grad_updates": steps, "peak_buffer_transitions": steps, "mean_buffer_transitions": steps,
             "peak_buffer_bytes": 0, "mean_buffer_bytes": 0, "wall_s": 1.0, "cpu_s": 1.0, **(cost or {})}
     _add(study, value, {"method": method, "mode": mode, "seed": seed, "config": {**CONFIG, "mode": mode},
-                        "series": series, "cost": cost, **attrs})
+                        "series": series, "cost": cost, **attrs},
+         params, {name: IntDistribution(1, 10**6, log=True) for name in params or {}})
 
 
-def _confirm_study(storage: str, env: str, budget: int) -> optuna.Study:
-    study = optuna.create_study(study_name=study_name(env, "confirm", PROFILE), storage=storage)
-    study.set_user_attr(PLAN_ATTR, StudyPlan.create(load(env), "confirm", None, PROFILE, budget, 30).to_attr())
+def _confirm_study(storage: str, env: str, budget: int, kind: str = "confirm") -> optuna.Study:
+    study = optuna.create_study(study_name=study_name(env, kind, PROFILE), storage=storage)
+    study.set_user_attr(PLAN_ATTR, StudyPlan.create(load(env), kind, None, PROFILE, budget, 30).to_attr())
     return study
+
+
+def _sensitivity(storage: str, env: str, effect: float) -> None:
+    """E5 of `env`, as `rig-autotune sensitivity` plans it: the paper's counts, and each limited baseline `effect`
+    worse on every seed (± 0.05)."""
+    methods = sensitivity_methods(load(env))
+    study = _confirm_study(storage, env, len(SEEDS) * len(methods), "sensitivity")
+    reference = np.linspace(9.0, 11.0, len(SEEDS))
+    for method in methods:
+        values = reference if method.name == PAPER_COUNTS else reference + effect + 0.05 * WOBBLE
+        counts = {"N_e": method.counts.n_e, "N_b": method.counts.n_b, "N_theta": method.counts.n_theta}
+        for i, seed in enumerate(SEEDS):
+            _harness_run(study, method.name, seed, values[i], [100] * EPOCHS, [300] * EPOCHS, [values[i]] * EPOCHS,
+                         params=counts)
 
 
 def _static_env(storage: str, env: str, scenario: str) -> None:
@@ -174,8 +194,10 @@ def _db(folder: Path, scenario: str, mixed: bool = False) -> Path:
     path = folder / f"{scenario}{'-mixed' if mixed else ''}.db"
     storage = f"sqlite:///{path}"
     _static_env(storage, "push", scenario)
+    _sensitivity(storage, "push", 3.0)
     if mixed:
         _static_env(storage, "nowall", "refuted")
+        _sensitivity(storage, "nowall", 3.0)
     _curriculum(storage, scenario)
     _elbo(storage, scenario)
     _regime(storage)
@@ -216,9 +238,11 @@ def test_a_mix_of_holding_and_refuted_cases_is_partly(claims):
 
 def test_each_rule_reports_its_test(claims):
     claims = claims["holds"]
-    # C3: a paired difference of 0 within ± 10% of the best fixed mean (10.0), TOST and the t test Holm-adjusted
-    assert "paired difference +0.00 (SE 0.02), n=10, margin ± 1.00: TOST p < 0.001, t test p 1.00" \
-        in claims["C3"].evidence[0]
+    # C3: a paired difference of 0 within ± 10% of the best fixed mean (10.0), the margin's reason, the margin TOST
+    # would pass at (t(0.95, 9) x SE 0.0167), E5's smallest effect above the margin, TOST and the t test Holm-adjusted
+    assert "paired difference +0.00 (SE 0.02), n=10, margin ± 1.00 (10% of best fixed's mean, about the seeds' own " \
+           "spread), equivalent from ± 0.03; E5's smallest effect limited-exploration +3.00, above the margin: " \
+           "TOST p < 0.001, t test p 1.00" in claims["C3"].evidence[0]
     # C4 in paper units (quick's counts x 10): 500 steps against 1,000, N_b the capacity (2 x the steps) against 2,000
     assert claims["C4"].evidence[0].startswith("push (n=10/10): ✓ env steps 5,000 vs 10,000 (0.50×, p < 0.001)")
     assert "✓ N_b (buffer capacity, mean over epochs) 10,000 vs 20,000 (0.50×" in claims["C4"].evidence[0]
@@ -255,12 +279,57 @@ def test_verdicts_on_runs_at_a_bound_say_they_compare_the_bounds(claims):
     assert refuted["C6"].bounds.startswith("On nav-curriculum") and "N_e did not rise" in refuted["C6"].reason
 
 
-def test_c4_flags_a_capacity_only_where_no_buffer_dropped_a_transition(claims):
+def test_c4_flags_a_capacity_that_no_buffer_reached_and_leaves_it_out_of_the_verdict(claims):
     # holds: auto-tuning's N_b (2 x its 500 steps) is below the 1,000 warm-up steps + 500, so it drops some;
     # refuted: both N_b (2 x 2,000 and 2,000) hold all the 1,000 + 2,000 and 1,000 + 1,000 steps collected
     assert "N_b ever dropped" not in claims["holds"]["C4"].evidence[0]
-    assert "✗ N_b (buffer capacity, mean over epochs) 40,000 vs 20,000 (2.00×, p < 0.001), though neither method's " \
-           "N_b ever dropped a transition" in claims["refuted"]["C4"].evidence[0]
+    assert "✓ N_b (buffer capacity, mean over epochs) 10,000 vs 20,000 (0.50×" in claims["holds"]["C4"].evidence[0]
+    refuted = claims["refuted"]["C4"]
+    assert "; – N_b (buffer capacity, mean over epochs) 40,000 vs 20,000 (2.00×), not counted: neither method's N_b " \
+           "ever dropped a transition" in refuted.evidence[0]
+    # the env steps and the updates are its only cases: the capacity is neither refuted nor open
+    assert refuted.reason.startswith("2 of 2 cases refuted: push: auto-tuning used 2.00× the env steps; push: "
+                                     "auto-tuning used 2.00× the gradient updates") and "N_b" not in refuted.reason
+
+
+def _c3(folder: Path, effect: float | None) -> Claim:
+    """C3 on push's confirmation where best ξ equals best fixed within ± 0.05 a seed, with an E5 study whose limited
+    baselines are `effect` worse than the paper's counts (None: no E5 study)."""
+    storage = f"sqlite:///{folder / f'c3-{effect}.db'}"
+    _static_env(storage, "push", "holds")
+    if effect is not None:
+        _sensitivity(storage, "push", effect)
+    return {c.id: c for c in gather_claims(open_catalog([storage.removeprefix("sqlite:///")]), PROFILE).claims}["C3"]
+
+
+def test_c3_refuses_an_equivalence_that_a_limited_baseline_would_also_pass(tmp_path):
+    # the baselines 0.3 worse than the paper's counts: within C3's margin (± 1.00), which TOST would call equivalent
+    reference = np.linspace(9.0, 11.0, len(SEEDS))
+    assert equivalence(reference + 0.3 + 0.05 * WOBBLE - reference, 1.0, None).p_tost < 0.001
+    close = _c3(tmp_path, 0.3)
+    assert close.verdict == INCONCLUSIVE and close.evidence[0].startswith("? push: ")
+    assert "E5's smallest effect limited-exploration +0.30, within the margin: TOST p < 0.001 not counted" \
+        in close.evidence[0]
+    assert close.reason == ("1 of 1 cases open: push: the objective cannot tell the counts apart here: "
+                            "limited-exploration's E5 effect +0.30 is within the margin ± 1.00")
+    # clearly worse baselines: the same runs are equivalent
+    far = _c3(tmp_path, 3.0)
+    assert far.verdict == REPRODUCED and far.evidence[0].startswith("✓ push: ")
+    # no E5 study: not equivalent either, and the command that makes it is what is missing
+    none = _c3(tmp_path, None)
+    assert none.verdict == INCONCLUSIVE and "no E5 study: TOST p < 0.001 not counted" in none.evidence[0]
+    assert "no E5 effects of an env whose equivalence they decide: `rig-autotune sensitivity --env push --profile " \
+           "quick`" in none.missing and "rig-autotune sensitivity" not in far.missing
+
+
+def test_the_equivalence_test_takes_the_differences_the_margin_and_the_e5_effects():
+    d = 0.5 + 0.05 * WOBBLE  # mean 0.5, SE 0.0167: the 90% CI is 0.5 ± 0.031
+    test = equivalence(d, 1.0, {"limited-buffer": 2.0, "limited-updates": 1.5})
+    assert test.bound == pytest.approx(0.5 + 0.0306, abs=1e-3) and test.p_for == test.p_tost < 0.001
+    assert test.smallest == ("limited-updates", 1.5) and test.blocked == ""
+    assert test.p_different < 0.001
+    # a margin at the smallest effect is not below it
+    assert equivalence(d, 1.5, {"limited-updates": 1.5}).p_for == 1.0
 
 
 def test_the_regime_table_counts_the_epochs_at_a_bound_after_the_first(dbs):
@@ -301,3 +370,35 @@ def test_report_md_has_the_regime_sections(dbs, tmp_path):
     assert "| nowall | after pretraining | – | 9,000 | – |" in report
     assert "| push | quick | 1.142 | 0 | 3 / 15 | 50% | 1,500 | 1,400 | synthetic CPU |" in report
     assert "**On push auto-tuning's N_e sat at a bound" in report
+
+
+def test_the_sensitivity_table_gives_each_baselines_paired_effect_and_its_ci(dbs, tmp_path):
+    rows = gather_sensitivity(open_catalog([str(dbs["mixed"])]), PROFILE).rows
+    assert [(r.env, r.study, r.reference) for r in rows] == [("push", "push-sensitivity-quick", PAPER_COUNTS),
+                                                            ("nowall", "nowall-sensitivity-quick", PAPER_COUNTS)]
+    push = rows[0]
+    paper = load("push").paper.counts
+    assert push.counts == {"N_e": paper.n_e, "N_b": paper.n_b, "N_theta": paper.n_theta}
+    assert push.objective.values == pytest.approx(np.linspace(9.0, 11.0, len(SEEDS)))
+    assert [e.baseline for e in push.effects] == [b.name for b in LIMITED_BASELINES]
+    for effect in push.effects:  # 3 + 0.05 x WOBBLE a seed: SE 0.0167, t(0.975, 9) = 2.262
+        assert (effect.seeds, effect.mean) == (10, pytest.approx(3.0))
+        assert (effect.low, effect.high) == (pytest.approx(2.962, abs=1e-3), pytest.approx(3.038, abs=1e-3))
+        assert effect.p < 1e-9 and effect.p_holm == pytest.approx(3 * effect.p) and effect.detected
+    assert push.effect_sizes == {b.name: pytest.approx(3.0) for b in LIMITED_BASELINES}
+    build([str(dbs["mixed"])], PROFILE, tmp_path)
+    report = (tmp_path / "REPORT.md").read_text()
+    titles = re.findall(r"^## (.+)$", report, re.M)
+    assert titles.index("Sensitivity of the objective to the counts (E5, beyond the paper)") == \
+        titles.index("The auto-tuner's regime: L at quick against the paper profile's (beyond the paper)") + 1
+    assert "| env | reference (N_e, N_b, N_θ, paper units) | reference: image distance | limited baseline | baseline: " \
+           "image distance | effect (baseline − reference) | 95% CI | p (Holm) | seeds | detected |" in report
+    assert "| push | the paper's selected counts: 2,852, 154,375, 2,799 | 10.000 ± 0.673 | limited exploration | " \
+           "13.000 ± 0.666 | +3.000 | [+2.962, +3.038] | < 0.001 | 10 | worse |" in report
+
+
+def test_an_env_without_paper_counts_is_compared_with_the_default_counts():
+    reference, *baselines = sensitivity_methods(StudyDefinition(env="myenv:Reach-v0"))
+    assert (reference.name, reference.counts) == (DEFAULT_COUNTS, Counts(n_e=3000, n_b=300_000, n_theta=3000))
+    assert tuple(baselines) == LIMITED_BASELINES
+    assert sensitivity_methods(load("nowall"))[0] == Baseline(PAPER_COUNTS, load("nowall").paper.counts)

@@ -4,21 +4,19 @@ follows from its cases' marks. Why these tests: docs/method.md#how-the-claims-ar
 
 from __future__ import annotations
 
-import gc
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import stats
-from statsmodels.stats.multitest import multipletests
 
 from harness.records import Stat
+from reports.common import ALPHA, holm, paired  # noqa: F401 (paired: every claim pairs seeds with it)
+from reports.markdown import p_text
 
 REPRODUCED, PARTLY, NOT_REPRODUCED, INCONCLUSIVE, NO_DATA = ("reproduced", "partly", "not reproduced", "inconclusive",
                                                              "no data")
 HELD, FAILED, OPEN = "✓", "✗", "?"
 """a case's marks: the claim holds, is refuted, neither is shown"""
-ALPHA = 0.05
-"""the level of every test, its p Holm-adjusted over the claim's cases"""
 
 
 @dataclass(frozen=True)
@@ -80,8 +78,8 @@ class Cases:
     def decide(self) -> None:
         if not self.cases:
             return
-        held, held_p = _holm([c.p_for for c in self.cases])
-        refuted, refuted_p = _holm([c.p_against for c in self.cases])
+        held, held_p = holm([c.p_for for c in self.cases])
+        refuted, refuted_p = holm([c.p_against for c in self.cases])
         for case, h, r, hp, rp in zip(self.cases, held, refuted, held_p, refuted_p):
             case.mark, case.held_p, case.refuted_p = HELD if h else FAILED if r else OPEN, hp, rp
 
@@ -100,22 +98,6 @@ def _count(whys: list[str], total: int, word: str) -> str:
     return f"{len(whys)} of {total} cases {word}: {'; '.join(whys)}" if whys else ""
 
 
-def _holm(pvalues: list[float]) -> tuple[list[bool], list[float]]:
-    # statsmodels' Holm ends with gc.collect(), a full collection of this process's heap (137 ms a call where torch,
-    # Optuna and matplotlib are loaded); frozen objects are left out of it.
-    gc.freeze()
-    try:
-        reject, adjusted, _, _ = multipletests(pvalues, alpha=ALPHA, method="holm")
-    finally:
-        gc.unfreeze()
-    return list(reject), list(adjusted)
-
-
-def p_text(p: float) -> str:
-    """A p-value as the evidence writes it."""
-    return "< 0.001" if p < 0.001 else f"{p:.3f}" if p < 0.1 else f"{p:.2f}"
-
-
 def one_sided(d, sign: int) -> tuple[float, float]:
     """p that the mean of the differences `d` is on `sign`'s side of 0 (a one-sample t test), and p that it is
     not. Differences without spread have no noise to tell them from: p is 0 or 1 by their value, a zero
@@ -128,12 +110,6 @@ def one_sided(d, sign: int) -> tuple[float, float]:
     side, other = ("greater", "less") if sign > 0 else ("less", "greater")
     return (float(stats.ttest_1samp(d, 0.0, alternative=side).pvalue),
             float(stats.ttest_1samp(d, 0.0, alternative=other).pvalue))
-
-
-def paired(a: dict, b: dict) -> tuple[np.ndarray, np.ndarray]:
-    """The values of the seeds both `a` and `b` (seed -> value) have, in seed order."""
-    seeds = sorted(set(a) & set(b))
-    return np.array([a[s] for s in seeds], dtype=float), np.array([b[s] for s in seeds], dtype=float)
 
 
 def mean_difference(d) -> str:

@@ -1,5 +1,6 @@
-"""What every claim is decided from: the DBs, the confirmation totals by env and method, what is still missing, and
-how often auto-tuning sat at its bounds. A claim is a function of an Evidence (reports.claims.CLAIMS)."""
+"""What every claim is decided from: the DBs, the confirmation totals by env and method, what is still missing, how
+often auto-tuning sat at its bounds, what the objective detects (E5) and the TPE studies' best trials. A claim is a
+function of an Evidence (reports.claims.CLAIMS)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ from harness.definition import GIVEN, OPTUNA_BEST
 from harness.records import PAPER_ENVS, Catalog, Stat
 from reports.common import MissingData
 from reports.figures.regime import AT_BOUND, gather_regime
+from reports.figures.selected import SelectedRow, gather_selected
+from reports.figures.sensitivity import SensitivityRow, gather_sensitivity
 from reports.figures.totals import TotalsRow, gather_totals
 
 BEST_XI, BEST_FIXED = OPTUNA_BEST["autotune"], OPTUNA_BEST["fixed"]
@@ -27,6 +30,10 @@ class Evidence:
     that completes them ('' if none)"""
     at_bound: dict[str, float]
     """per env (and curriculum), the share of its auto-tuned confirmation epochs with N_e at a bound"""
+    sensitivity: dict[str, SensitivityRow]
+    """per env with an E5 study, each limited baseline's paired effect against the paper's counts"""
+    selected: dict[str, SelectedRow]
+    """per env with TPE studies, the best trial of each (whose value the confirmation's mean regresses from)"""
 
 
 def gather_evidence(catalog: Catalog, profile: str) -> Evidence:
@@ -46,7 +53,16 @@ def gather_evidence(catalog: Catalog, profile: str) -> Evidence:
     except MissingData:
         regime = ()
     shares = {r.env: r.bounds.share for r in regime if r.method in (BEST_XI, GIVEN["autotune"])}
-    return Evidence(catalog, profile, totals, missing, shares)
+    return Evidence(catalog, profile, totals, missing, shares, _rows(gather_sensitivity, catalog, profile),
+                    _rows(gather_selected, catalog, profile))
+
+
+def _rows(gather, catalog: Catalog, profile: str) -> dict:
+    """A table's rows by env, none where its data is missing."""
+    try:
+        return {row.env: row for row in gather(catalog, profile).rows}
+    except MissingData:
+        return {}
 
 
 def not_done(catalog: Catalog, profile: str, curricula: bool) -> list[str]:
