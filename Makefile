@@ -161,7 +161,7 @@ dashboard: venv
 
 # Every experiment of SPEC section 5 at PROFILE into results/PROFILE/, in order, then the report there:
 # E1, E2's TPE studies and confirmation runs on nowall, multiwall, push and multipush (push's also give
-# E3), E4's curricula. Hours at quick on 2 cores: run it in parts; a rerun resumes where it stopped.
+# E3), each followed by its E5 (sensitivity), then E4's curricula. Hours at quick on 2 cores: run it in parts; a rerun resumes where it stopped.
 .PHONY: reproduce
 reproduce: venv system-deps
 	$(PY) -m rig_autotune.reproduce --profile '$(PROFILE)' --workers '$(WORKERS)' $(BEFORE_ARG)

@@ -27,6 +27,11 @@ def _file(path):
      "info['success'], info['position'], info['goal_position'] at every step"),
     (RIG, ["dashboard", "--port", "70000", "--db", "{tmp}/a.db"], None, "must be a TCP port, 1 to 65535, got 70000"),
     (RIG, ["pbt", "--population", "1", "--db", "{tmp}/a.db"], None, "--population must be >= 2"),
+    (RIG, ["sensitivity", "--env", "nosuch", "--db", "{tmp}/a.db"], None, "unknown env 'nosuch'; choose one of"),
+    (RIG, ["sensitivity", "--profile", "huge", "--db", "{tmp}/a.db"], None, "argument --profile: invalid choice: 'huge'"),
+    (RIG, ["sensitivity", "--seeds", "11", "--db", "{tmp}/a.db"], None,
+     "--seeds 11: the study definition of nowall defines 10 seeds"),
+    (RIG, ["sensitivity", "--seeds", "0", "--db", "{tmp}/a.db"], None, "argument --seeds: must be >= 1, got 0"),
     (RIG, ["study", "--artifacts", "{tmp}/file", "--db", "{tmp}/a.db"], _file, "cannot write the artifact folder"),
     (RIG, ["worker", "--study", "x", "--artifacts", "{tmp}/file/sub", "--db", "{tmp}/file"], _file,
      "is not a SQLite database"),
@@ -77,10 +82,17 @@ def test_make_hands_the_pruner_to_study():
     assert "--pruner" not in make_dry_run("study")  # the default: unpruned studies, as the reproduction compares them
 
 
-def test_make_hands_bf16_to_study_and_confirm():
-    for target in ("study", "confirm"):
+def test_make_hands_bf16_to_study_confirm_and_sensitivity():
+    for target in ("study", "confirm", "sensitivity"):
         assert "--bf16" in make_dry_run(target, "BF16=1")
         assert "--bf16" not in make_dry_run(target)  # the default: float32 studies
+
+
+def test_make_sensitivity_takes_env_profile_seeds_and_db():
+    shown = make_dry_run("sensitivity", "ENV=mypkg:MyReach-v0", "PROFILE=smoke", "SEEDS=2", "DB=x.db")
+    assert "rig-autotune sensitivity --env 'mypkg:MyReach-v0' --profile 'smoke'" in shown
+    assert "--seeds '2'" in shown and "--db 'x.db'" in shown
+    assert "--seeds" not in make_dry_run("sensitivity")  # the definition's 10
 
 
 def test_a_dashboard_on_a_port_in_use_is_one_line_exit_2(tmp_path):

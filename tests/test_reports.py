@@ -19,13 +19,15 @@ import optuna
 import pytest
 from optuna.artifacts import FileSystemArtifactStore
 from optuna.trial import TrialState
+from scipy import stats
+from statsmodels.stats.multitest import multipletests
 
 from experiments import elbo_diversity as e1
 from experiments import pruning_cost
 from harness import pbt
-from harness.definition import LIMITED_BASELINES, Counts, scaled_counts
+from harness.definition import LIMITED_BASELINES, PAPER_COUNTS, Counts, scaled_counts
 from harness.plan import PLAN_ATTR, StudyPlan
-from harness.prepare import prepare_confirm, prepare_tpe
+from harness.prepare import prepare_confirm, prepare_sensitivity, prepare_tpe
 from harness.records import open_catalog
 from harness.storage import resolve
 from harness.worker import work
@@ -45,6 +47,7 @@ from reports.figures.pareto import Point, draw_pareto, gather_pareto, non_domina
 from reports.figures.regime import gather_regime
 from reports.figures.schedules import draw_schedules, gather_schedules
 from reports.figures.selected import gather_selected
+from reports.figures.sensitivity import gather_sensitivity
 from reports.figures.totals import gather_totals
 from reports.style import label
 from rig import checkpoint as checkpoints
@@ -62,7 +65,8 @@ MO_TRIALS = 4
 
 @pytest.fixture(scope="module")
 def dbs(tmp_path_factory) -> dict[str, Path]:
-    """nowall (TPE fixed and xi, 2 trials each, then the five methods x 2 seeds), nowall-mo (multi-objective
+    """nowall (TPE fixed and xi, 2 trials each, then the five methods x 2 seeds, then E5's four methods x 2 seeds),
+    nowall-mo (multi-objective
     TPE fixed and xi, 4 trials each, a DB of its own), nav-curriculum (its given xi and fixed counts x 2
     seeds, no TPE) and the E1 DB (classes and reach halves), all at smoke size."""
     folder = tmp_path_factory.mktemp("studies")
@@ -73,6 +77,8 @@ def dbs(tmp_path_factory) -> dict[str, Path]:
         if definition.given is None:
             work(target, prepare_tpe(target, definition, ["fixed", "autotune"], PROFILE, 2, 30), 1)
         work(target, [prepare_confirm(target, definition, PROFILE, SEEDS, 30)], 1)
+        if definition.given is None:  # E5 after the confirmation, whose seeds' VAEs it finds in the cache
+            work(target, [prepare_sensitivity(target, definition, PROFILE, SEEDS, 30)], 1)
         paths[definition.env] = folder / f"{definition.env}.db"
     target = resolve(None, str(folder / "nowall-mo.db"), None, None, must_exist=False)
     work(target, prepare_tpe(target, load("nowall"), ["fixed", "autotune"], PROFILE, MO_TRIALS, 30, MO), 1)
@@ -122,7 +128,8 @@ def test_catalog_finds_every_study_and_names_unreadable_dbs(dbs, tmp_path):
     not_a_db = tmp_path / "notes.db"
     not_a_db.write_text("not sqlite")
     found = open_catalog([str(dbs["nowall"]), str(not_a_db), str(tmp_path / "absent.db")])
-    assert {s.name for s in found.studies} == {"nowall-fixed-smoke", "nowall-autotune-smoke", "nowall-confirm-smoke"}
+    assert {s.name for s in found.studies} == {"nowall-fixed-smoke", "nowall-autotune-smoke", "nowall-confirm-smoke",
+                                               "nowall-sensitivity-smoke"}
     assert len(found.problems) == 2 and all("was not read" in p for p in found.problems)
     assert found.profiles == ("smoke",)
 
@@ -179,6 +186,36 @@ def test_totals_return_the_stored_costs(dbs, catalog):
     # one episode's buffer drops transitions from the warm-up on; limited exploration's large one never does
     binding = {r.method: r.binding.values for r in table.rows}
     assert set(binding["limited-buffer"]) == {1.0} and set(binding["limited-exploration"]) == {0.0}
+
+
+def test_sensitivity_returns_each_baselines_paired_effect_on_the_stored_objective(dbs, catalog):
+    table = gather_sensitivity(catalog, PROFILE)
+    stored = by_method(dbs["nowall"], "nowall-sensitivity-smoke")
+    assert list(stored) == [PAPER_COUNTS, *(b.name for b in LIMITED_BASELINES)]
+    assert [(r.env, r.study, r.reference) for r in table.rows] == [("nowall", "nowall-sensitivity-smoke", PAPER_COUNTS)]
+    row = table.rows[0]
+    paper = load("nowall").paper.counts
+    assert row.counts == {"N_e": paper.n_e, "N_b": paper.n_b, "N_theta": paper.n_theta}  # paper units, as planned
+    # run at smoke's scale: the paper's 3,432 exploration steps an epoch are smoke's 57
+    assert {t.user_attrs["config"]["n_e"] for t in stored[PAPER_COUNTS]} == {round(paper.n_e * 50 / 3000)}
+    reference = {t.user_attrs["seed"]: t.value for t in stored[PAPER_COUNTS]}
+    assert sorted(reference) == [1000, 1001] and row.objective.values == tuple(reference.values())
+    for effect in row.effects:
+        ours = {t.user_attrs["seed"]: t.value for t in stored[effect.baseline]}
+        d = np.array([ours[seed] - reference[seed] for seed in sorted(reference)])
+        assert effect.seeds == SEEDS and effect.mean == pytest.approx(d.mean())
+        half = stats.t.ppf(0.975, SEEDS - 1) * d.std(ddof=1) / np.sqrt(SEEDS)
+        assert (effect.low, effect.high) == (pytest.approx(d.mean() - half), pytest.approx(d.mean() + half))
+        assert effect.p == pytest.approx(stats.ttest_rel(list(ours.values()), list(reference.values())).pvalue)
+    assert [e.p_holm for e in row.effects] == pytest.approx(
+        multipletests([e.p for e in row.effects], method="holm")[1])
+    # C3 holds nowall's equivalence against these effects, and shows each TPE study's best trial beside its mean
+    c3 = next(c for c in gather_claims(catalog, PROFILE).claims if c.id == "C3")
+    smallest = min(row.effects, key=lambda e: e.mean)
+    assert f"E5's smallest effect {smallest.baseline} {smallest.mean:+.2f}" in c3.evidence[0]
+    best = gather_selected(catalog, PROFILE).rows[0]
+    assert f"(TPE best {best.autotune.value:.2f}), best fixed" in c3.evidence[0]
+    assert f"(TPE best {best.fixed.value:.2f}); paired difference" in c3.evidence[0]
 
 
 def test_selected_values_are_the_best_trials(dbs, catalog):

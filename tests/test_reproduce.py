@@ -13,10 +13,15 @@ from studyrun import alive, children, running_trials
 def test_the_quick_plan_covers_every_experiment_in_order():
     steps = plan("quick", Path("results/quick"), workers=4)
     names = [s.name.split(":")[0] for s in steps]
-    assert names == ["E1", "the regime", "E2 nowall", "E2 nowall", "E2 multiwall", "E2 multiwall", "E2 push", "E2 push",
-                     "E2 multipush", "E2 multipush", "E4 nav-curriculum", "E4 robot-curriculum", "the report"]
-    # 40 TPE trials per mode; 10 seeds x (best fixed, best xi, 3 limited baselines); 10 x 2 per curriculum
-    assert [s.trials for s in steps[1:]] == [4] + [80, 50] * 4 + [20, 20, 0]
+    assert names == ["E1", "the regime", *[f"{e} {env}" for env in ("nowall", "multiwall", "push", "multipush")
+                                           for e in ("E2", "E2", "E5")],
+                     "E4 nav-curriculum", "E4 robot-curriculum", "the report"]
+    # 40 TPE trials per mode; 10 seeds x (best fixed, best xi, 3 limited baselines); E5: 10 seeds x (the paper's
+    # counts, 3 limited baselines); 10 x 2 per curriculum
+    assert [s.trials for s in steps[1:]] == [4] + [80, 50, 40] * 4 + [20, 20, 0]
+    e5 = steps[4]
+    assert e5.command[:4] == ("rig_autotune", "sensitivity", "--env", "nowall") and e5.db == steps[3].db
+    assert e5.studies == ("nowall-sensitivity-quick",) and e5.drains and e5.trial_cpu_s == steps[3].trial_cpu_s
     assert all(s.db.parent == Path("results/quick") for s in steps)
     assert set(steps[-1].command[steps[-1].command.index("--db") + 1:]) >= {str(s.db) for s in steps[:-1]}
 
@@ -42,15 +47,15 @@ def test_a_small_plan_runs_every_step_and_a_rerun_runs_none(tmp_path):
     first = subprocess.run(args, capture_output=True, text=True, timeout=900)
     assert first.returncode == 0, first.stderr[-2000:]
     steps = plan("smoke", tmp_path, 2, ("nowall",), (), False, 1, 1)
-    assert [progress(s, "smoke").done for s in steps] == [1, 2, 5, 0]
+    assert [progress(s, "smoke").done for s in steps] == [1, 2, 5, 4, 0]
     assert (tmp_path / "REPORT.md").exists() and any((tmp_path / "figures").glob("*.png"))
     again = subprocess.run(args, capture_output=True, text=True, timeout=900)
     assert again.returncode == 0, again.stderr[-2000:]
     assert "joined" not in again.stderr  # no worker was started: every study step was already done
-    assert "plan 8/8 trials" in again.stderr
+    assert "plan 12/12 trials" in again.stderr
     dry = subprocess.run([*args, "--dry-run"], capture_output=True, text=True, timeout=120)
     lines = [line for line in dry.stdout.splitlines() if line.startswith("[reproduce")]
-    assert dry.returncode == 0 and len(lines) == 4 and all("plan 8/8 trials, ETA 0:00:00" in line for line in lines)
+    assert dry.returncode == 0 and len(lines) == 5 and all("plan 12/12 trials, ETA 0:00:00" in line for line in lines)
 
 
 def test_a_drain_lets_the_running_step_finish_its_trials_and_starts_no_other(tmp_path):
