@@ -234,6 +234,44 @@ def test_confirm_of_some_methods_runs_only_those_and_a_rerun_without_adds_the_re
            sorted(["limited-exploration", "limited-buffer", "limited-updates"] * 2)
 
 
+def test_sensitivity_plans_the_papers_counts_and_each_limited_baseline_per_seed_for_any_env(tmp_path, capsys):
+    """E5 needs no other study: a user's env gets the paper's default counts as its reference, nowall the paper's
+    selected ones; a rerun with more seeds adds their runs, one whose reference changed is refused."""
+    import dataclasses
+
+    from harness.definition import DEFAULT_COUNTS, LIMITED_BASELINES, PAPER_COUNTS, PaperResult, StudyDefinition
+    from harness.prepare import prepare_sensitivity
+
+    target = resolve(None, str(tmp_path / "e5.db"), None, None, must_exist=False)
+    mine = StudyDefinition(env="myenv:SquareReach-v0")
+    name = prepare_sensitivity(target, mine, "smoke", 2, 30)
+    assert name == "myenv-SquareReach-v0-sensitivity-smoke"
+    study = study_of(target.url, name)
+    plan = StudyPlan.from_study(study)
+    assert (plan.kind, plan.env, plan.budget, plan.vae_seed, plan.mode) == ("sensitivity", mine.env, 8, None, None)
+    methods = [DEFAULT_COUNTS, *(b.name for b in LIMITED_BASELINES)]
+    trials = study.get_trials()
+    assert [(t.user_attrs["method"], t.user_attrs["seed"], t.user_attrs["mode"]) for t in trials] == \
+           [(method, seed, "fixed") for seed in (1000, 1001) for method in methods]
+    assert trials[0].system_attrs["fixed_params"] == {"N_e": 3000, "N_b": 300_000, "N_theta": 3000}
+    assert trials[1].system_attrs["fixed_params"] == {"N_e": 100, "N_b": 300_000, "N_theta": 6000}
+    prepare_sensitivity(target, mine, "smoke", 3, 30)
+    assert StudyPlan.from_study(study_of(target.url, name)).budget == 12
+    assert len(study_of(target.url, name).get_trials()) == 12
+    assert "budget raised from 8 to 12 planned runs" in capsys.readouterr().err
+    nowall = prepare_sensitivity(target, load("nowall"), "smoke", 1, 30)
+    reference = study_of(target.url, nowall).get_trials()[0]
+    counts = load("nowall").paper.counts
+    assert reference.user_attrs["method"] == PAPER_COUNTS
+    assert reference.system_attrs["fixed_params"] == {"N_e": counts.n_e, "N_b": counts.n_b, "N_theta": counts.n_theta}
+    other = dataclasses.replace(load("nowall"), paper=PaperResult(xi=1.0, counts=Counts(n_e=1, n_b=2, n_theta=3)))
+    before = snapshot(study_of(target.url, nowall))
+    with pytest.raises(ValueError, match="study nowall-sensitivity-smoke already ran paper-counts with .*, but it "
+                                         "would now run .*'N_e': 1, .*; use another --db for the new values"):
+        prepare_sensitivity(target, other, "smoke", 1, 30)
+    assert snapshot(study_of(target.url, nowall)) == before
+
+
 def add_pbt_study(url, members):
     """A PBT study as harness.pbt records it: per member its objective and its lineage's counts of every
     epoch in the paper's units (the series holds them in smoke's, the params the last epoch's)."""
