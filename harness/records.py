@@ -175,7 +175,7 @@ class StudyRef:
 
     @cached_property
     def plan(self) -> StudyPlan | None:
-        """The harness's plan (TPE, confirm and PBT studies), else None."""
+        """The harness's plan (TPE, confirm, sensitivity and PBT studies), else None."""
         return StudyPlan.from_attrs(self.user_attrs[PLAN_ATTR]) if PLAN_ATTR in self.user_attrs else None
 
     @property

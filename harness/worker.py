@@ -1,8 +1,8 @@
 """A worker process: claims trials of its studies one at a time until every one of them is done.
 
-Started by `rig-autotune study|confirm|worker` as `python -m harness.worker`, one process per worker, with the
-thread limits and the storage URL in its environment: OpenMP and BLAS read the limits when torch loads, and a
-command line would show the URL's password to every user. A trial is claimed only under the storage's claim
+Started by `rig-autotune study|confirm|sensitivity|worker` as `python -m harness.worker`, one process per worker,
+with the thread limits and the storage URL in its environment: OpenMP and BLAS read the limits when torch loads,
+and a command line would show the URL's password to every user. A trial is claimed only under the storage's claim
 lock, within the plan's budget (harness.plan.Tally), so that a study ends with exactly its budget however its
 workers die; a trial that runs all its epochs saves its networks, and the study keeps its best trials' (unless
 --keep-all-weights). What happens when a worker dies, how a retried trial resumes from its checkpoint, and where

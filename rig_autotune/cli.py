@@ -250,18 +250,24 @@ def _add_confirm(subparsers) -> None:
                     "in the same storage with a run per seed of the Optuna-best fixed counts, the Optuna-best "
                     "xi and each limited baseline, and run workers on it. A definition with given values (the "
                     "curricula of E4: nav-curriculum, robot-curriculum) runs those instead, with no TPE study.")
-    _add_study_env_arg(p)
-    add_profile(p)
-    p.add_argument("--seeds", type=positive, help="runs per method (default: the definition's, 10)")
+    _add_planned_args(p, _confirm)
     p.add_argument("--methods", type=comma_names, default=(), metavar="NAMES",
                    help="only these methods, comma-separated (e.g. optuna-best-fixed,optuna-best-xi: a second study's "
                         "best values, where the baselines ran in another DB); a rerun without it adds the rest")
     _add_objectives_arg(p)
+
+
+def _add_planned_args(p, run) -> None:
+    """The options of a planned study's command (confirm, sensitivity): env, profile, seeds, precision, workers and
+    storage; `run` its handler."""
+    _add_study_env_arg(p)
+    add_profile(p)
+    p.add_argument("--seeds", type=positive, help="runs per method (default: the definition's, 10)")
     _add_bf16_arg(p)
     _add_heartbeat_arg(p)
     _add_worker_args(p)
     _add_storage_args(p, "ENV.db")
-    p.set_defaults(run=_confirm)
+    p.set_defaults(run=run)
 
 
 def _add_sensitivity(subparsers) -> None:
@@ -275,14 +281,7 @@ def _add_sensitivity(subparsers) -> None:
                     "of each limited baseline, scaled to the profile as the confirmation runs are, and run workers "
                     "on it. Needs no other study. `make report` tabulates each baseline's paired effect on the final "
                     "image distance; C3's equivalence counts only where its margin is below the smallest effect.")
-    _add_study_env_arg(p)
-    add_profile(p)
-    p.add_argument("--seeds", type=positive, help="runs per method (default: the definition's, 10)")
-    _add_bf16_arg(p)
-    _add_heartbeat_arg(p)
-    _add_worker_args(p)
-    _add_storage_args(p, "ENV.db")
-    p.set_defaults(run=_sensitivity)
+    _add_planned_args(p, _sensitivity)
 
 
 def _add_pbt(subparsers) -> None:

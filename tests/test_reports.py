@@ -214,8 +214,8 @@ def test_sensitivity_returns_each_baselines_paired_effect_on_the_stored_objectiv
     smallest = min(row.effects, key=lambda e: e.mean)
     assert f"E5's smallest effect {smallest.baseline} {smallest.mean:+.2f}" in c3.evidence[0]
     best = gather_selected(catalog, PROFILE).rows[0]
-    assert f"(TPE best {best.autotune.value:.2f}), best fixed" in c3.evidence[0]
-    assert f"(TPE best {best.fixed.value:.2f}); paired difference" in c3.evidence[0]
+    assert f"(n={SEEDS}; TPE best {best.autotune.value:.2f}), best fixed" in c3.evidence[0]
+    assert f"(n={SEEDS}; TPE best {best.fixed.value:.2f}); paired difference" in c3.evidence[0]
 
 
 def test_selected_values_are_the_best_trials(dbs, catalog):

@@ -308,7 +308,7 @@ def test_c3_refuses_an_equivalence_that_a_limited_baseline_would_also_pass(tmp_p
     assert equivalence(reference + 0.3 + 0.05 * WOBBLE - reference, 1.0, None).p_tost < 0.001
     close = _c3(tmp_path, 0.3)
     assert close.verdict == INCONCLUSIVE and close.evidence[0].startswith("? push: ")
-    assert "E5's smallest effect limited-exploration +0.30, within the margin: TOST p < 0.001 not counted" \
+    assert "E5's smallest effect limited-exploration +0.30, within the margin: TOST p < 0.001 (not counted)" \
         in close.evidence[0]
     assert close.reason == ("1 of 1 cases open: push: the objective cannot tell the counts apart here: "
                             "limited-exploration's E5 effect +0.30 is within the margin ± 1.00")
@@ -317,9 +317,9 @@ def test_c3_refuses_an_equivalence_that_a_limited_baseline_would_also_pass(tmp_p
     assert far.verdict == REPRODUCED and far.evidence[0].startswith("✓ push: ")
     # no E5 study: not equivalent either, and the command that makes it is what is missing
     none = _c3(tmp_path, None)
-    assert none.verdict == INCONCLUSIVE and "no E5 study: TOST p < 0.001 not counted" in none.evidence[0]
-    assert "no E5 effects of an env whose equivalence they decide: `rig-autotune sensitivity --env push --profile " \
-           "quick`" in none.missing and "rig-autotune sensitivity" not in far.missing
+    assert none.verdict == INCONCLUSIVE and "no E5 study: TOST p < 0.001 (not counted)" in none.evidence[0]
+    assert "no E5 effects to hold the margin against: `rig-autotune sensitivity --env push --profile quick`" \
+        in none.missing and "rig-autotune sensitivity" not in far.missing
 
 
 def test_the_equivalence_test_takes_the_differences_the_margin_and_the_e5_effects():

@@ -118,6 +118,6 @@ def mean_difference(d) -> str:
     return f"{d.mean():+,.2f} (SE {stats.sem(d) if len(d) > 1 else float('nan'):,.2f})"
 
 
-def mean_std_runs(stat: Stat, n: int, digits: int = 0) -> str:
-    """`mean ± std (n=runs)` of the evidence."""
-    return f"{stat.mean:,.{digits}f} ± {stat.std:,.{digits}f} (n={n})"
+def mean_std_runs(stat: Stat, n: int, digits: int = 0, note: str = "") -> str:
+    """`mean ± std (n=runs)` of the evidence, `note` after the runs inside the parentheses."""
+    return f"{stat.mean:,.{digits}f} ± {stat.std:,.{digits}f} (n={n}{note})"

@@ -39,7 +39,7 @@ class Equivalence:
     def blocked(self) -> str:
         """Why no equivalence can be shown at this margin, in words ('' where it can)."""
         if self.smallest is None:
-            return "no E5 effect to hold the margin against, so equivalence is not tested"
+            return "no E5 effects, so equivalence is not tested"
         name, effect = self.smallest
         return "" if effect > self.margin else (f"the objective cannot tell the counts apart here: {name}'s E5 effect "
                                                 f"{effect:+.2f} is within the margin ± {self.margin:.2f}")
@@ -100,19 +100,20 @@ def best_xi_performs_as_well(e: Evidence) -> Claim:
                              f"{gap}, neither shown within ± {margin:.2f} nor shown different")
             found.append((case, env, xi, fixed, a - b, test))
     cases.decide()
-    evidence = [f"{case.mark} {env}: best ξ {mean_std_runs(xi.objective, xi.runs, 2)}{_tpe_best(e, env, 'autotune')}, "
-                f"best fixed {mean_std_runs(fixed.objective, fixed.runs, 2)}{_tpe_best(e, env, 'fixed')}; paired "
+    evidence = [f"{case.mark} {env}: best ξ {mean_std_runs(xi.objective, xi.runs, 2, _tpe_best(e, env, 'autotune'))}, "
+                f"best fixed {mean_std_runs(fixed.objective, fixed.runs, 2, _tpe_best(e, env, 'fixed'))}; paired "
                 f"difference {mean_difference(d)}, n={len(d)}, margin ± {test.margin:.2f} ({MARGIN_REASON}), "
                 f"equivalent from ± {test.bound:.2f}; {test.e5}: "
-                + (f"TOST p {p_text(test.p_tost)} not counted, " if test.blocked else f"TOST p {p_text(case.held_p)}, ")
+                + (f"TOST p {p_text(test.p_tost)} (not counted), " if test.blocked else
+                   f"TOST p {p_text(case.held_p)}, ")
                 + f"t test p {p_text(case.refuted_p)}{bound_note(e.at_bound.get(env))}"
                 for case, env, xi, fixed, d, test in found]
-    missing = "; ".join(filter(None, [e.missing, f"no E5 effects of an env whose equivalence they decide: "
-                                                 f"{', '.join(no_e5)}" if no_e5 else ""]))
+    missing = "; ".join(filter(None, [e.missing, f"no E5 effects to hold the margin against: {', '.join(no_e5)}"
+                                      if no_e5 else ""]))
     return cases.claim("C3", paper, rule, units, evidence, missing, bounds_text(e.at_bound, [f[1] for f in found]))
 
 
 def _tpe_best(e: Evidence, env: str, mode: str) -> str:
-    """` (TPE best 7.82)`: the TPE study's best trial beside its confirmed mean (the winner's curse)."""
+    """`; TPE best 7.82`: the TPE study's best trial beside its confirmed mean (the winner's curse)."""
     best = getattr(e.selected[env], mode) if env in e.selected else None
-    return f" (TPE best {best.value:.2f})" if best else ""
+    return f"; TPE best {best.value:.2f}" if best else ""
