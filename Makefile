@@ -122,12 +122,16 @@ report: venv
 # PRUNER=median or hyperband creates studies whose hopeless trials stop early (Optuna's pruner on each
 # epoch's image distance; PRUNED trials count towards TRIALS); the default, none, runs every trial to its
 # end, as the methods compare at equal budgets.
+# REEVALUATE=K reruns each search's K best trials at 3 fresh seeds after it (in <study>-reevaluate), the pick the
+# best mean; `confirm REEVALUATED=1` also confirms that pick (docs/beyond-the-paper.md).
 MODE    := both
 METHODS :=
 OBJECTIVES :=
 BF16    :=
 FORCE   :=
 PRUNER  :=
+REEVALUATE :=
+REEVALUATED :=
 WORKERS := 4
 TRIALS  :=
 STORAGE :=
@@ -141,14 +145,16 @@ endif
 study: venv system-deps
 	$(VENV)/bin/rig-autotune study --env '$(ENV)' --mode '$(MODE)' --profile '$(PROFILE)' --workers '$(WORKERS)' \
 		$(if $(TRIALS),--trials '$(TRIALS)') $(if $(OBJECTIVES),--objectives '$(OBJECTIVES)') $(if $(BF16),--bf16) \
-		$(if $(FORCE),--force) $(if $(PRUNER),--pruner '$(PRUNER)') $(WHERE)
+		$(if $(FORCE),--force) $(if $(PRUNER),--pruner '$(PRUNER)') $(if $(REEVALUATE),--reevaluate '$(REEVALUATE)') \
+		$(WHERE)
 
 worker: venv system-deps
 	$(VENV)/bin/rig-autotune worker $(foreach s,$(STUDY),--study '$(s)') --workers '$(WORKERS)' $(WHERE)
 
 confirm: venv system-deps
 	$(VENV)/bin/rig-autotune confirm --env '$(ENV)' --profile '$(PROFILE)' --workers '$(WORKERS)' \
-		$(if $(OBJECTIVES),--objectives '$(OBJECTIVES)') $(if $(BF16),--bf16) $(if $(METHODS),--methods '$(METHODS)') $(WHERE)
+		$(if $(OBJECTIVES),--objectives '$(OBJECTIVES)') $(if $(BF16),--bf16) $(if $(METHODS),--methods '$(METHODS)') \
+		$(if $(REEVALUATED),--reevaluated) $(WHERE)
 
 dashboard: venv
 	$(VENV)/bin/rig-autotune dashboard --port '$(PORT)' $(if $(GIVEN_ENV),--env '$(GIVEN_ENV)') $(WHERE)

@@ -23,6 +23,12 @@ PBT_METHOD = "pbt"
 """the members of a population-based training run over the fixed counts (harness.pbt)"""
 PBT_BEST = "pbt-best"
 """the confirmation runs of the PBT study's best member: its lineage's counts of every epoch, replayed"""
+COMMON_XI = "common-xi"
+"""the confirmation runs of the one xi that C7's rule picks for every env of E2 (harness.common_xi)"""
+REPEATS = {"fixed": "tpe-fixed-repeat", "autotune": "tpe-autotune-repeat"}
+"""the reruns of a TPE study's best trials at fresh seeds (`study --reevaluate K`, harness.reevaluate)"""
+REEVALUATED_BEST = {"fixed": "reevaluated-best-fixed", "autotune": "reevaluated-best-xi"}
+"""the confirmation runs of each TPE study's re-evaluated pick (`confirm --reevaluated`)"""
 
 
 @dataclass(frozen=True)
@@ -96,6 +102,9 @@ class StudyDefinition:
     confirm_seeds: tuple[int, ...] = tuple(range(1000, 1010))
     """seeds of the confirmation runs: fresh ones, so that the best values are not confirmed on the
     very seeds that selected them"""
+    reevaluate_seeds: tuple[int, ...] = (2000, 2001, 2002)
+    """seeds at which `study --reevaluate K` reruns a search's K best trials: apart from the TPE trials' and the
+    confirmation's, so that neither the pick nor its confirmation reuses the seeds that selected it"""
 
     def __post_init__(self):
         for name in ("n_e", "n_b", "n_theta", "xi"):
@@ -104,6 +113,19 @@ class StudyDefinition:
                 raise ValueError(f"studies/{self.env}.py: {name} must be a range 0 < low <= high, got {low, high}")
         if self.trials < 1 or self.epochs < 1 or self.objective_epochs < 1 or not self.confirm_seeds:
             raise ValueError(f"studies/{self.env}.py: trials, epochs, objective_epochs and confirm_seeds must be >= 1")
+        if not self.reevaluate_seeds or set(self.reevaluate_seeds) & set(self.confirm_seeds):
+            raise ValueError(f"studies/{self.env}.py: reevaluate_seeds must be some seeds, none of confirm_seeds")
+
+    def check_reevaluate(self, k: int, budget: int) -> None:
+        """ValueError (one line) where `study --reevaluate k` cannot follow a search of `budget` trials: more trials
+        than the search has, or reruns at seeds that the search's trials train with (harness.reevaluate)."""
+        if k > budget:
+            raise ValueError(f"--reevaluate {k}: the search has {budget} trials, fewer than the {k} to rerun")
+        searched = range(self.seed, self.seed + budget)
+        shared = sorted(set(self.reevaluate_seeds) & set(searched))
+        if shared:
+            raise ValueError(f"--reevaluate: the reruns' seeds {shared} (reevaluate_seeds of studies/{self.env}.py) "
+                             f"are among the search's trials' seeds, {searched.start}-{searched.stop - 1}")
 
 
 def count_scale(profile: str) -> float:

@@ -18,7 +18,7 @@ from harness.choices import Pruner
 from harness.definition import Mode, StudyDefinition, scaled_epochs
 from rig.envs import file_stem
 
-Kind = Literal["tpe", "confirm", "pbt"]
+Kind = Literal["tpe", "confirm", "pbt", "reevaluate"]
 
 PLAN_ATTR = "plan"
 
@@ -33,15 +33,17 @@ class StudyPlan:
 
     kind: Kind
     """tpe: TPE samples new trials up to the budget; confirm: only the planned (enqueued) runs; pbt: a
-    population's members, recorded by harness.pbt when it ends (no worker runs them)"""
+    population's members, recorded by harness.pbt when it ends (no worker runs them); reevaluate: the planned
+    reruns of a TPE study's best trials (harness.reevaluate)"""
     env: str
     """short env name"""
     profile: str
     """the profile of every trial's config"""
     mode: Mode | None
-    """tpe: the mode searched; confirm: None (each planned run carries its mode); pbt: fixed"""
+    """tpe: the mode searched; confirm: None (each planned run carries its mode); pbt: fixed; reevaluate: its
+    TPE study's"""
     budget: int
-    """tpe: COMPLETE trials wanted; confirm: the number of planned runs; pbt: the population"""
+    """tpe: COMPLETE trials wanted; confirm and reevaluate: the number of planned runs; pbt: the population"""
     seed: int
     """TPE trial k trains with seed + k; the j-th worker to join seeds its sampler with seed + j"""
     epochs: int
@@ -64,7 +66,7 @@ class StudyPlan:
     vae_seed: int | None = None
     """tpe and pbt: every trial's (member's) VAE pretrains with this seed, one pretraining for the whole
     search (common random numbers: trials differ by their parameters and run seed, not by their VAE); None:
-    each run's own seed (confirmation runs, which pretrain per seed)"""
+    each run's own seed (confirmation runs and reruns, which pretrain per seed)"""
     bf16: bool = False
     """every trial runs the SAC's and the VAE's hidden layers in bfloat16 (rig.precision), so every worker's
     device must compute it natively"""

@@ -1,5 +1,6 @@
-"""Creates (or finds) the studies before any worker starts: the two TPE studies, and the confirmation
-study with its planned runs. Reruns find what exists and add only what is missing.
+"""Creates (or finds) the studies before any worker starts: the two TPE studies, the confirmation
+study with its planned runs, and after a search the companion study of its best trials' reruns
+(harness.reevaluate). Reruns find what exists and add only what is missing.
 
 A multi-objective TPE study (distance and a cost) is a study of its own name (harness.plan.study_name)
 with one direction per objective and the objectives' names as metric names, which optuna-dashboard
@@ -10,7 +11,7 @@ trials then find in the cache) and refuses a search whose xi range the clips mos
 
 Confirmation runs are enqueued trials (`enqueue_trial`): their parameters are fixed, their user
 attributes say method, mode and seed, and the workers take them as WAITING trials; TPE never samples
-in a confirmation study.
+in a confirmation study. The reruns of a search's best trials are planned runs too, in a study of their own.
 """
 
 from __future__ import annotations
@@ -22,9 +23,10 @@ import optuna
 from optuna.trial import TrialState
 
 from harness.choices import OBJECTIVES, Pruner
-from harness.definition import (GIVEN, OPTUNA_BEST, PBT_BEST, PBT_METHOD, Counts, Mode, StudyDefinition, count_scale,
-                                scaled_epochs)
+from harness.definition import (COMMON_XI, GIVEN, OPTUNA_BEST, PBT_BEST, PBT_METHOD, REEVALUATED_BEST, REPEATS, Counts,
+                                Mode, StudyDefinition, count_scale, scaled_epochs)
 from harness.plan import DISTANCE_ONLY, PLAN_ATTR, StudyPlan, Tally, study_name
+from harness.reevaluate import reevaluate_name, reevaluated_pick
 from harness.storage import StorageTarget, load_study
 from rig.config import REGIME_PROFILES, make_config
 
@@ -79,14 +81,18 @@ def xi_range_line(neg_elbo: float, plan: StudyPlan) -> str:
 
 
 def prepare_confirm(target: StorageTarget, definition: StudyDefinition, profile: str, seeds: int,
-                    heartbeat_s: int, bf16: bool = False, methods: tuple[str, ...] = ()) -> str:
+                    heartbeat_s: int, bf16: bool = False, methods: tuple[str, ...] = (),
+                    common_xi: float | None = None, reevaluated: bool = False) -> str:
     """The confirmation study's name, with every planned run enqueued: for each seed, the best values of
     both TPE studies (which must have reached their budgets) or the definition's given values, each
     limited baseline, and where the storage holds the env's PBT study its best member's schedule
-    (pbt-best); only `methods` of those where it names some. A study confirmed before the PBT study
-    existed, or for fewer methods, gains the runs on a rerun."""
+    (pbt-best); with `common_xi` (harness.common_xi) that xi too (common-xi); with `reevaluated` each TPE
+    study's re-evaluated pick where it has one (harness.reevaluate); only `methods` of those where it names
+    some. A study confirmed before the PBT study existed, or for fewer methods, gains the runs on a rerun."""
     storage = target.open()
     if definition.given is not None:
+        if reevaluated:
+            raise ValueError(f"--reevaluated: {definition.env} confirms the values its definition gives, not a search's")
         names = GIVEN
         values = {"fixed": _params(definition.given.counts), "autotune": {"xi": definition.given.xi}}
     else:
@@ -97,6 +103,13 @@ def prepare_confirm(target: StorageTarget, definition: StudyDefinition, profile:
     planned += [(b.name, "fixed", _params(b.counts), None) for b in definition.baselines]
     pbt = _pbt_best(storage, definition, profile)
     planned += [(PBT_BEST, "fixed", *pbt)] if pbt is not None else []
+    planned += [(COMMON_XI, "autotune", {"xi": common_xi}, None)] if common_xi is not None else []
+    if reevaluated:
+        picks = {mode: reevaluated_pick(storage, study_name(definition.env, mode, profile)) for mode in values}
+        if not any(picks.values()):
+            raise ValueError(f"--reevaluated: neither TPE study of {definition.env} has a finished re-evaluation; run "
+                             f"`rig-autotune study --env {definition.env} --profile {profile} --reevaluate K` first")
+        planned += [(REEVALUATED_BEST[mode], mode, pick.params, None) for mode, pick in picks.items() if pick]
     unknown = [m for m in methods if m not in {p[0] for p in planned}]
     if unknown:
         raise ValueError(f"--methods {','.join(unknown)}: the confirmation of {definition.env} here runs "
@@ -106,6 +119,39 @@ def prepare_confirm(target: StorageTarget, definition: StudyDefinition, profile:
             if not methods or method in methods]
     name = study_name(definition.env, "confirm", profile)
     plan = StudyPlan.create(definition, "confirm", None, profile, len(runs), heartbeat_s, bf16=bf16)
+    return _plan_runs(target, storage, name, plan, runs)
+
+
+def prepare_reevaluate(target: StorageTarget, definition: StudyDefinition, names: list[str], k: int,
+                       heartbeat_s: int) -> list[str]:
+    """The companion studies of TPE studies `names` (harness.reevaluate), each with its reruns enqueued: its K best
+    COMPLETE trials at each of the definition's reevaluate_seeds. A rerun with a larger K, or after the search has
+    gained better trials, adds what is missing."""
+    storage = target.open()
+    companions = []
+    for name in names:
+        study = load_study(storage, name)
+        searched = StudyPlan.from_study(study)
+        complete = sorted(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)),
+                          key=lambda t: (t.values[0], t.number))
+        if k > len(complete):
+            raise ValueError(f"--reevaluate {k}: {name} has {len(complete)} COMPLETE trials")
+        runs = [{"method": REPEATS[searched.mode], "mode": searched.mode, "seed": seed, "repeats": t.number,
+                 "params": t.params, "schedule": None} for t in complete[:k] for seed in definition.reevaluate_seeds]
+        # the search's own settings, so that a rerun trains as its trial did but at its own seed's VAE
+        plan = dataclasses.replace(searched, kind="reevaluate", budget=len(runs), heartbeat_s=heartbeat_s,
+                                   vae_seed=None, pruner="none")
+        companions.append(_plan_runs(target, storage, reevaluate_name(name), plan, runs))
+    return companions
+
+
+def _plan_runs(target: StorageTarget, storage, name: str, plan: StudyPlan, runs: list[dict]) -> str:
+    """Study `name` (created with `plan` if new) with each of `runs` enqueued that it does not hold yet; a run is its
+    method, seed and (a rerun) the trial it repeats, and one held with other parameters is refused. Its budget grows
+    to cover every run it holds."""
+    def key(attrs: dict) -> tuple:
+        return attrs["method"], attrs["seed"], attrs.get("repeats")
+
     with target.lock().held():
         stored = _stored_plan(storage, name, plan)
         if stored is None:
@@ -114,21 +160,21 @@ def prepare_confirm(target: StorageTarget, definition: StudyDefinition, profile:
         else:
             study = load_study(storage, name)
         target.record_artifacts(study)
-        present = {(t.user_attrs["method"], t.user_attrs["seed"]): t for t in study.get_trials(deepcopy=False)
-                   if _counts_as_planned(t)}
+        present = {key(t.user_attrs): t for t in study.get_trials(deepcopy=False) if _counts_as_planned(t)}
         for run in runs:
-            trial = present.get((run["method"], run["seed"]))
-            attrs = {k: run[k] for k in ("method", "mode", "seed", "schedule") if run[k] is not None}
+            trial = present.get(key(run))
+            attrs = {k: v for k, v in run.items() if k != "params" and v is not None}
             if trial is None:
                 study.enqueue_trial(run["params"], user_attrs=attrs)
             elif (_planned_params(trial), trial.user_attrs.get("schedule")) != (run["params"], run["schedule"]):
                 ran = _described(_planned_params(trial), trial.user_attrs.get("schedule"))
-                raise ValueError(f"study {name} already ran {run['method']} with {ran}, but the best "
-                                 f"is now {_described(run['params'], run['schedule'])}; use another --db to confirm "
+                raise ValueError(f"study {name} already ran {run['method']} with {ran}, but it is now "
+                                 f"{_described(run['params'], run['schedule'])}; use another --db to confirm "
                                  f"the new values")
-        if stored is not None and stored.budget < len(runs):  # --seeds or --methods adds runs
-            study.set_user_attr(PLAN_ATTR, dataclasses.replace(stored, budget=len(runs)).to_attr())
-            _say_budget(name, stored.budget, len(runs), "planned runs")
+        budget = len(set(present) | {key(run) for run in runs})
+        if stored is not None and stored.budget < budget:  # --seeds, --methods or --reevaluate adds runs
+            study.set_user_attr(PLAN_ATTR, dataclasses.replace(stored, budget=budget).to_attr())
+            _say_budget(name, stored.budget, budget, "planned runs")
     return name
 
 

@@ -11,14 +11,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.definition import GIVEN, LIMITED_BASELINES, OPTUNA_BEST, PBT_BEST, PBT_METHOD, count_scale
+from harness.definition import (COMMON_XI, GIVEN, LIMITED_BASELINES, OPTUNA_BEST, PBT_BEST, PBT_METHOD,
+                                REEVALUATED_BEST, count_scale)
 from harness.records import Catalog, Run, StudyRef, sample_std
 from rig.conventions import IMAGE_SHAPE
 
 METHODS = (OPTUNA_BEST["autotune"], OPTUNA_BEST["fixed"], PBT_BEST, PBT_METHOD, GIVEN["autotune"], GIVEN["fixed"],
-           *(b.name for b in LIMITED_BASELINES))
-"""the confirmation methods in the order of the paper's legend, with PBT's best schedule replayed and its
-population (beyond the paper)"""
+           COMMON_XI, REEVALUATED_BEST["autotune"], REEVALUATED_BEST["fixed"], *(b.name for b in LIMITED_BASELINES))
+"""the confirmation methods in the order of the paper's legend, with (beyond the paper) PBT's best schedule replayed and
+its population, C7's common ξ and the re-evaluated picks"""
 DISTANCE_UNITS = f"‖x_T − x_g‖₂ over {int(np.prod(IMAGE_SHAPE))} values in [0, 1]"
 """what an image distance is measured in, for every axis that shows one (with "lower is better")"""
 DISTANCE_LABEL = f"eval image distance to goal, lower is better\n({DISTANCE_UNITS})"

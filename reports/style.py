@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from harness.definition import GIVEN, LIMITED_BASELINES, OPTUNA_BEST, PBT_BEST, PBT_METHOD, TPE_METHODS
+from harness.definition import (COMMON_XI, GIVEN, LIMITED_BASELINES, OPTUNA_BEST, PBT_BEST, PBT_METHOD,
+                                REEVALUATED_BEST, TPE_METHODS)
 
 LABELS: dict[str, str] = {
     OPTUNA_BEST["autotune"]: "Optuna + auto-tuning (best ξ)",
@@ -11,6 +12,9 @@ LABELS: dict[str, str] = {
     PBT_BEST: "PBT's best schedule of N_e, N_b, N_θ (replayed)",
     GIVEN["autotune"]: "auto-tuning (given ξ)",
     GIVEN["fixed"]: "fixed counts (given N_e, N_b, N_θ)",
+    COMMON_XI: "auto-tuning (one ξ for every env, C7)",
+    REEVALUATED_BEST["autotune"]: "Optuna + auto-tuning (re-evaluated best ξ)",
+    REEVALUATED_BEST["fixed"]: "Optuna, fixed counts (re-evaluated best N_e, N_b, N_θ)",
     TPE_METHODS["autotune"]: "TPE trials over ξ",
     TPE_METHODS["fixed"]: "TPE trials over N_e, N_b, N_θ",
     **{b.name: b.name.replace("-", " ") for b in LIMITED_BASELINES},  # REPORT.md gives their counts
@@ -23,6 +27,9 @@ COLORS: dict[str, str] = {
     PBT_BEST: "tab:brown",
     GIVEN["autotune"]: "tab:green",
     GIVEN["fixed"]: "tab:blue",
+    COMMON_XI: "tab:olive",
+    REEVALUATED_BEST["autotune"]: "tab:cyan",
+    REEVALUATED_BEST["fixed"]: "tab:gray",
     TPE_METHODS["autotune"]: "tab:green",
     TPE_METHODS["fixed"]: "tab:blue",
     "limited-exploration": "tab:orange",

@@ -214,6 +214,11 @@ def _add_study(subparsers) -> None:
     p.add_argument("--pruner", choices=PRUNERS, default="none",
                    help=f"for new studies: {field_doc(PLAN, 'pruner')}. Default none, so that methods compare at "
                         f"equal budgets; a study keeps the pruner it was created with")
+    p.add_argument("--reevaluate", type=positive, metavar="K",
+                   help=f"after the search, rerun its K best trials at the definition's reevaluate_seeds (default "
+                        f"{', '.join(map(str, StudyDefinition.reevaluate_seeds))}: none of the search's or the "
+                        f"confirmation's), in the companion study <study>-reevaluate; the pick is the trial of the best "
+                        f"mean over its reruns, which `confirm --reevaluated` confirms")
     _add_heartbeat_arg(p)
     _add_worker_args(p)
     _add_storage_args(p, "ENV.db")
@@ -256,6 +261,13 @@ def _add_confirm(subparsers) -> None:
     p.add_argument("--methods", type=comma_names, default=(), metavar="NAMES",
                    help="only these methods, comma-separated (e.g. optuna-best-fixed,optuna-best-xi: a second study's "
                         "best values, where the baselines ran in another DB); a rerun without it adds the rest")
+    p.add_argument("--common-xi-from", nargs="+", metavar="DB",
+                   help="also run the one xi that claim C7's rule picks for every env of E2 (method common-xi) from "
+                        "the TPE studies over xi of nowall, multiwall, push and multipush in these SQLite files or "
+                        "storage URLs (docs/beyond-the-paper.md)")
+    p.add_argument("--reevaluated", action="store_true",
+                   help="also run each TPE study's re-evaluated pick (methods reevaluated-best-fixed and "
+                        "reevaluated-best-xi), after `study --reevaluate K`")
     _add_objectives_arg(p)
     _add_bf16_arg(p)
     _add_heartbeat_arg(p)
@@ -333,11 +345,16 @@ def _study(args) -> None:
         check_pruner(args.pruner, objectives)
         env_schedule(args.env)
         definition = studies.load(args.env)
+        if args.reevaluate is not None:
+            if len(objectives) > 1:
+                raise ValueError(f"--reevaluate: a multi-objective study (--objectives {args.objectives}) has a Pareto "
+                                 f"front, no one best to re-evaluate")
+            definition.check_reevaluate(args.reevaluate, args.trials or definition.trials)
     except ValueError as error:
         fail(str(error))
     from harness.launch import default_threads  # Optuna: once the arguments are good
     from harness.plan import StudyPlan
-    from harness.prepare import check_xi_range, prepare_tpe
+    from harness.prepare import check_xi_range, prepare_reevaluate, prepare_tpe
 
     try:
         devices, target = _devices_and_storage(args, must_exist=False)
@@ -351,7 +368,19 @@ def _study(args) -> None:
                             objectives, args.bf16, args.pruner)
     except ValueError as error:
         fail(str(error))
-    _run_workers(target, names, args, devices)
+    code = _run_workers(target, names, args, devices)
+    if code or args.reevaluate is None:
+        sys.exit(code)
+    from harness.reevaluate import summary
+
+    try:
+        companions = prepare_reevaluate(target, definition, names, args.reevaluate, args.heartbeat)
+    except ValueError as error:
+        fail(str(error))
+    code = _run_workers(target, companions, args, devices)
+    for name in names:
+        print(summary(target.open(), name), file=sys.stderr)
+    sys.exit(code)
 
 
 def _worker(args) -> None:
@@ -369,7 +398,7 @@ def _worker(args) -> None:
             require_bf16(devices)
     except ValueError as error:
         fail(str(error))
-    _run_workers(target, args.study, args, devices)
+    sys.exit(_run_workers(target, args.study, args, devices))
 
 
 def _confirm(args) -> None:
@@ -394,10 +423,17 @@ def _confirm(args) -> None:
     try:
         # With given values (the curricula) nothing needs to exist before; otherwise the TPE studies do.
         devices, target = _devices_and_storage(args, must_exist=definition.given is None)
-        name = prepare_confirm(target, definition, args.profile, seeds, args.heartbeat, args.bf16, args.methods)
+        common = None
+        if args.common_xi_from:
+            from harness.common_xi import stored_common_xi
+
+            common = stored_common_xi(args.common_xi_from, args.profile)
+            print(f"the common xi of E2's TPE studies over xi at {args.profile}: {common:.4g}", file=sys.stderr)
+        name = prepare_confirm(target, definition, args.profile, seeds, args.heartbeat, args.bf16, args.methods,
+                               common, args.reevaluated)
     except ValueError as error:
         fail(str(error))
-    _run_workers(target, [name], args, devices)
+    sys.exit(_run_workers(target, [name], args, devices))
 
 
 def _devices_and_storage(args, must_exist: bool):
@@ -414,12 +450,13 @@ def _devices_and_storage(args, must_exist: bool):
     return devices, target
 
 
-def _run_workers(target, names: list[str], args, devices) -> None:
+def _run_workers(target, names: list[str], args, devices) -> int:
+    """The workers' exit code (harness.launch.run_workers)."""
     from harness.launch import default_threads, run_workers
     from harness.storage import Keep
 
-    sys.exit(run_workers(target, names, args.workers, args.threads or default_threads(args.workers), devices,
-                         Keep(args.keep_checkpoints, args.keep_weights == "all")))
+    return run_workers(target, names, args.workers, args.threads or default_threads(args.workers), devices,
+                       Keep(args.keep_checkpoints, args.keep_weights == "all"))
 
 
 def _dashboard(args) -> None:

@@ -3,10 +3,11 @@
 The experiments run in order at one profile; a rerun resumes where the last one stopped. Each step is one of
 the project's own commands, which also works on its own and itself resumes: E1 (`python -m
 experiments.elbo_diversity`), the regime at this profile (`python -m experiments.elbo_regime`: L through
-one autotune run per env, for the report's comparison with the paper profile's), then per env of E2 the two TPE studies (`rig-autotune study`) and the
-confirmation runs (`rig-autotune confirm`, whose push runs also give E3's coverage), then the curricula of E4
-(`rig-autotune confirm` on their given values), then `python -m reports`. A step whose trials are all stored
-is skipped. Before each step a line gives the plan's progress in trials and an ETA: each step's trials left
+one autotune run per env, for the report's comparison with the paper profile's), then per env of E2 the two TPE
+studies (`rig-autotune study`), then per env the confirmation runs (`rig-autotune confirm`, whose push runs also give
+E3's coverage), with the common xi of claim C7, which needs all four searches over xi, then the curricula of E4
+(`rig-autotune confirm` on their given values and the common xi), then `python -m reports`. A step whose trials are
+all stored is skipped. Before each step a line gives the plan's progress in trials and an ETA: each step's trials left
 times the CPU seconds of one, measured on its stored trials or, before any is stored, the profile's measured
 cost (TRIAL_COSTS), over the cores that its workers use.
 """
@@ -104,23 +105,31 @@ def plan(profile: str, out: Path, workers: int, envs: tuple[str, ...] = E2_ENVS,
                        str(out / "elbo-regime-runs"), "--envs", *envs), db, (), len(envs),
                       cost and cost.epoch_s * make_config(profile).epochs))
     run_args = ("--profile", profile, "--workers", str(workers))
+    # C7's common xi needs every E2 env's search over xi: the searches first, then the confirmations, which gain its
+    # runs (common-xi) only in a plan of all four envs (a plan run in parts adds them when it is whole)
+    common = set(envs) == set(E2_ENVS)
+    common_args = ("--common-xi-from", *(str(out / f"{env}.db") for env in E2_ENVS)) if common else ()
+    confirms = []
     for env in envs:
         definition, db = studies.load(env), out / f"{env}.db"
         budget = trials or definition.trials
-        runs = (seeds or len(definition.confirm_seeds)) * (2 + len(definition.baselines))
+        runs = (seeds or len(definition.confirm_seeds)) * (2 + common + len(definition.baselines))
         shrink = (*(("--trials", str(trials)) if trials else ()),)
         trial_cpu_s = cost and cost.epoch_s * scaled_epochs(definition, profile)
         steps.append(Step(f"E2 {env}: TPE over (N_e, N_b, N_theta) and over xi",
                           ("rig_autotune", "study", "--env", env, *run_args, "--db", str(db), *shrink), db,
                           (study_name(env, "fixed", profile), study_name(env, "autotune", profile)), 2 * budget,
                           trial_cpu_s, drains=True))
-        steps.append(_confirm(f"E2 {env}: best fixed, best xi and the limited baselines per seed", env, db,
-                              run_args, seeds, runs, profile, trial_cpu_s))
+        confirms.append(_confirm(f"E2 {env}: best fixed, best xi{', the common xi' if common else ''} and the limited "
+                                 f"baselines per seed", env, db, (*run_args, *common_args), seeds, runs, profile,
+                                 trial_cpu_s))
+    steps += confirms
     for curriculum in curricula:
         definition, db = studies.load(curriculum), out / f"{curriculum}.db"
-        runs = (seeds or len(definition.confirm_seeds)) * (2 + len(definition.baselines))
-        steps.append(_confirm(f"E4 {curriculum}: the paper's xi against fixed counts", curriculum, db, run_args,
-                              seeds, runs, profile, cost and cost.epoch_s * scaled_epochs(definition, profile)))
+        runs = (seeds or len(definition.confirm_seeds)) * (2 + common + len(definition.baselines))
+        steps.append(_confirm(f"E4 {curriculum}: the paper's xi{', the common xi' if common else ''} against fixed "
+                              f"counts", curriculum, db, (*run_args, *common_args), seeds, runs, profile,
+                              cost and cost.epoch_s * scaled_epochs(definition, profile)))
     # Every DB in `out` too: a plan run in parts (--envs push) reports on what the earlier parts stored.
     dbs = sorted({str(step.db) for step in steps} | {str(db) for db in out.glob("*.db")})
     steps.append(Step("the report", ("reports", "--profile", profile, "--out", str(out), "--db", *dbs,

@@ -1,4 +1,4 @@
-"""The paper's claims C1-C6, each decided against the study DBs by a rule stated with it.
+"""The paper's claims C1-C6, and C7 beyond the paper, each decided against the study DBs by a rule stated with it.
 
 A claim is one function, Evidence -> Claim, in a module of its own, listed in CLAIMS. It reads the named records of
 the figures' gatherers (reports.figures) and decides each of its cases by a test that tells an effect from the
@@ -15,6 +15,7 @@ from harness.records import Catalog
 from reports.claims.baselines import limited_baselines_do_worse
 from reports.claims.cases import ALPHA, INCONCLUSIVE, NO_DATA, NOT_REPRODUCED, PARTLY, REPRODUCED, Claim
 from reports.claims.classes import elbo_follows_the_classes
+from reports.claims.common_xi import one_xi_for_every_env
 from reports.claims.counts import autotuning_uses_fewer_counts
 from reports.claims.curricula import counts_rise_after_each_switch
 from reports.claims.evidence import Evidence, gather_evidence
@@ -26,9 +27,9 @@ __all__ = ["ALPHA", "CLAIMS", "INCONCLUSIVE", "NO_DATA", "NOT_REPRODUCED", "PART
 
 CLAIMS: tuple[Callable[[Evidence], Claim], ...] = (
     elbo_follows_the_classes, elbo_follows_the_view, best_xi_performs_as_well, autotuning_uses_fewer_counts,
-    limited_baselines_do_worse, counts_rise_after_each_switch,
+    limited_baselines_do_worse, counts_rise_after_each_switch, one_xi_for_every_env,
 )
-"""C1-C6, in REPORT.md's order"""
+"""C1-C6, then C7 (beyond the paper), in REPORT.md's order"""
 
 
 @dataclass(frozen=True)

@@ -24,9 +24,9 @@ ALPHA = 0.05
 @dataclass(frozen=True)
 class Claim:
     id: str
-    """C1 ... C6"""
+    """C1 ... C7"""
     paper: str
-    """what the paper states"""
+    """what the paper states (C7, beyond the paper: what is tested)"""
     rule: str
     """how each case and the verdict are decided from the numbers"""
     units: str

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy import stats
-from statsmodels.stats.weightstats import ttost_paired
+from statsmodels.stats.weightstats import DescrStatsW
 
 from reports.claims.cases import ALPHA, Cases, Claim, mean_difference, mean_std_runs, p_text, paired
 from reports.claims.evidence import BEST_FIXED, BEST_XI, Evidence, bound_note, bounds_text, by_seed
@@ -12,6 +12,14 @@ from reports.claims.evidence import BEST_FIXED, BEST_XI, Evidence, bound_note, b
 MARGIN = 0.10
 """the equivalence margin, a fraction of the best fixed counts' mean final image distance (the paper states none;
 why a tenth: docs/method.md#how-the-claims-are-decided)"""
+
+
+def paired_equivalence(d, margin: float) -> tuple[float, float]:
+    """C3's test of paired differences `d`: p that their mean lies within ± `margin` (TOST, as statsmodels'
+    ttost_paired), and p that it differs from 0 (a two-sided paired t test)."""
+    d = np.asarray(d, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return float(DescrStatsW(d).ttost_mean(-margin, margin)[0]), float(stats.ttest_1samp(d, 0.0).pvalue)
 
 
 def best_xi_performs_as_well(e: Evidence) -> Claim:
@@ -28,10 +36,8 @@ def best_xi_performs_as_well(e: Evidence) -> Claim:
             if len(a) < 2:
                 continue
             margin = MARGIN * fixed.objective.mean
-            with np.errstate(divide="ignore", invalid="ignore"):
-                p_equivalent = ttost_paired(a, b, -margin, margin)[0]
             gap = f"{env}: best ξ {'worse' if (a - b).mean() > 0 else 'better'} by {abs((a - b).mean()):.2f}"
-            case = cases.add(p_equivalent, stats.ttest_rel(a, b).pvalue, f"{gap}, more than the seeds' noise",
+            case = cases.add(*paired_equivalence(a - b, margin), f"{gap}, more than the seeds' noise",
                              f"{gap}, neither shown within ± {margin:.2f} nor shown different")
             found.append((case, env, xi, fixed, a - b, margin))
     cases.decide()
