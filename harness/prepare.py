@@ -91,8 +91,6 @@ def prepare_confirm(target: StorageTarget, definition: StudyDefinition, profile:
     some. A study confirmed before the PBT study existed, or for fewer methods, gains the runs on a rerun."""
     storage = target.open()
     if definition.given is not None:
-        if reevaluated:
-            raise ValueError(f"--reevaluated: {definition.env} confirms the values its definition gives, not a search's")
         names = GIVEN
         values = {"fixed": _params(definition.given.counts), "autotune": {"xi": definition.given.xi}}
     else:

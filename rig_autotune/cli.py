@@ -416,19 +416,20 @@ def _confirm(args) -> None:
         seeds = args.seeds or len(definition.confirm_seeds)
         if seeds > len(definition.confirm_seeds):
             raise ValueError(f"--seeds {seeds}: the study definition of {args.env} defines {len(definition.confirm_seeds)} seeds")
+        if args.reevaluated and definition.given is not None:
+            raise ValueError(f"--reevaluated: {args.env} confirms the values its definition gives, not a search's picks")
     except ValueError as error:
         fail(str(error))
-    from harness.prepare import prepare_confirm  # Optuna: once the arguments are good
+    from harness.common_xi import stored_common_xi  # Optuna: once the arguments are good
+    from harness.prepare import prepare_confirm
 
     try:
+        common = stored_common_xi(args.common_xi_from, args.profile) if args.common_xi_from else None
+        if common is not None:
+            print(f"the common xi of E2's TPE studies over xi at {args.profile} (claim C7's rule): {common:.4g}",
+                  file=sys.stderr)
         # With given values (the curricula) nothing needs to exist before; otherwise the TPE studies do.
         devices, target = _devices_and_storage(args, must_exist=definition.given is None)
-        common = None
-        if args.common_xi_from:
-            from harness.common_xi import stored_common_xi
-
-            common = stored_common_xi(args.common_xi_from, args.profile)
-            print(f"the common xi of E2's TPE studies over xi at {args.profile}: {common:.4g}", file=sys.stderr)
         name = prepare_confirm(target, definition, args.profile, seeds, args.heartbeat, args.bf16, args.methods,
                                common, args.reevaluated)
     except ValueError as error:

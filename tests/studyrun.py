@@ -9,7 +9,12 @@ from pathlib import Path
 
 import optuna
 import sqlalchemy
+from optuna.distributions import FloatDistribution, IntDistribution
 from optuna.trial import TrialState
+
+from harness.definition import TPE_METHODS
+from harness.plan import PLAN_ATTR, StudyPlan, study_name
+from studies import load
 
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -32,6 +37,21 @@ def study_of(url, name):
 
 def sqlite_url(path):
     return f"sqlite:///{path}"
+
+
+def add_tpe_study(url, env, mode, profile, trials, budget=None) -> optuna.Study:
+    """A finished TPE study as the harness stores it: its plan (budget: the trials' count) and a COMPLETE trial per
+    (params, value) of `trials`, trial k with seed k, without the series and costs of a real run."""
+    plan = StudyPlan.create(load(env), "tpe", mode, profile, budget or len(trials), 30)
+    study = optuna.create_study(study_name=study_name(env, mode, profile), storage=url, direction="minimize")
+    study.set_user_attr(PLAN_ATTR, plan.to_attr())
+    distributions = {"xi": FloatDistribution(*plan.xi, log=True)} if mode == "autotune" else \
+        {name: IntDistribution(*getattr(plan, name.lower()), log=True) for name in ("N_e", "N_b", "N_theta")}
+    for k, (params, value) in enumerate(trials):
+        study.add_trial(optuna.trial.create_trial(
+            value=value, params=params, distributions={name: distributions[name] for name in params},
+            user_attrs={"method": TPE_METHODS[mode], "mode": mode, "seed": plan.seed + k}))
+    return study
 
 
 def assert_each_interrupted_trial_requeued_once(trials):
