@@ -19,7 +19,7 @@ from harness.definition import LIMITED_BASELINES
 from harness.plan import PLAN_ATTR, StudyPlan, study_name
 from harness.records import open_catalog
 from reports.build import build
-from reports.claims import INCONCLUSIVE, NOT_REPRODUCED, PARTLY, REPRODUCED, gather_claims
+from reports.claims import INCONCLUSIVE, NO_DATA, NOT_REPRODUCED, PARTLY, REPRODUCED, gather_claims
 from reports.figures.elbo_regime import RegimeStage, gather_elbo_regime
 from reports.figures.regime import Bounds, gather_regime
 from rig.config import make_config
@@ -197,6 +197,7 @@ def claims(dbs) -> dict[str, dict]:
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_every_claim_comes_out_the_way_its_data_says(claims, scenario):
     claims = claims[scenario]
+    assert claims.pop("C7").verdict == NO_DATA  # beyond the paper: no TPE study over ξ here (tests/test_common_xi.py)
     assert {c.id: c.verdict for c in claims.values()} == {f"C{i}": VERDICT[scenario] for i in range(1, 7)}
     mark = {"holds": "✓", "refuted": "✗", "open": "?"}[scenario]
     for claim in claims.values():

@@ -13,12 +13,23 @@ from studyrun import alive, children, running_trials
 def test_the_quick_plan_covers_every_experiment_in_order():
     steps = plan("quick", Path("results/quick"), workers=4)
     names = [s.name.split(":")[0] for s in steps]
-    assert names == ["E1", "the regime", "E2 nowall", "E2 nowall", "E2 multiwall", "E2 multiwall", "E2 push", "E2 push",
-                     "E2 multipush", "E2 multipush", "E4 nav-curriculum", "E4 robot-curriculum", "the report"]
-    # 40 TPE trials per mode; 10 seeds x (best fixed, best xi, 3 limited baselines); 10 x 2 per curriculum
-    assert [s.trials for s in steps[1:]] == [4] + [80, 50] * 4 + [20, 20, 0]
+    # every search before the confirmations, whose common xi (C7) needs all four searches over xi
+    assert names == ["E1", "the regime", "E2 nowall", "E2 multiwall", "E2 push", "E2 multipush", "E2 nowall",
+                     "E2 multiwall", "E2 push", "E2 multipush", "E4 nav-curriculum", "E4 robot-curriculum", "the report"]
+    # 40 TPE trials per mode; 10 seeds x (best fixed, best xi, the common xi, 3 limited baselines); 10 x 3 per curriculum
+    assert [s.trials for s in steps[1:]] == [4] + [80] * 4 + [60] * 4 + [30, 30, 0]
     assert all(s.db.parent == Path("results/quick") for s in steps)
     assert set(steps[-1].command[steps[-1].command.index("--db") + 1:]) >= {str(s.db) for s in steps[:-1]}
+    searches = [str(Path("results/quick") / f"{env}.db") for env in ("nowall", "multiwall", "push", "multipush")]
+    for confirm in steps[6:12]:
+        at = confirm.command.index("--common-xi-from")
+        assert list(confirm.command[at + 1:at + 5]) == searches
+
+
+def test_a_plan_of_some_e2_envs_confirms_no_common_xi():
+    steps = plan("quick", Path("results/quick"), 4, ("push",))
+    assert [s.trials for s in steps[2:-1]] == [80, 50, 20, 20]  # a later plan of all four adds the common xi's runs
+    assert not any("--common-xi-from" in s.command for s in steps)
 
 
 def test_the_report_of_a_part_of_the_plan_reads_every_db_already_in_the_folder(tmp_path):

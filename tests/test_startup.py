@@ -43,6 +43,7 @@ def test_help_imports_none_of_torch_optuna_matplotlib(args):
     (["train", "--seed", "-1"], "seed must be >= 0, got -1"),
     (["study", "--objectives", "distance,cost", "--pruner", "median"], "--pruner median: a multi-objective study"),
     (["confirm", "--seeds", "11"], "--seeds 11: the study definition of nowall defines 10 seeds"),
+    (["study", "--trials", "2", "--reevaluate", "3"], "--reevaluate 3: the search has 2 trials"),
     (["pbt", "--population", "1"], "--population must be >= 2"),
 ])
 def test_a_bad_argument_is_refused_before_torch_optuna_matplotlib(args, message):
