@@ -58,7 +58,8 @@ def reevaluated(storage, name: str) -> list[Reevaluated]:
     planned: dict[int, set[int]] = {}
     for t in trials:
         planned.setdefault(t.user_attrs["repeats"], set()).add(t.user_attrs["seed"])
-    found = [Reevaluated(number, runs[number, min(seeds)].params, tuple(runs[number, s].values[0] for s in sorted(seeds)))
+    found = [Reevaluated(number, runs[number, min(seeds)].params,
+                         tuple(runs[number, s].values[0] for s in sorted(seeds)))
              for number, seeds in planned.items() if all((number, s) in runs for s in seeds)]
     return sorted(found, key=lambda r: (r.mean, r.trial))
 

@@ -217,8 +217,8 @@ def _add_study(subparsers) -> None:
     p.add_argument("--reevaluate", type=positive, metavar="K",
                    help=f"after the search, rerun its K best trials at the definition's reevaluate_seeds (default "
                         f"{', '.join(map(str, StudyDefinition.reevaluate_seeds))}: none of the search's or the "
-                        f"confirmation's), in the companion study <study>-reevaluate; the pick is the trial of the best "
-                        f"mean over its reruns, which `confirm --reevaluated` confirms")
+                        f"confirmation's), in the companion study <study>-reevaluate; the pick is the trial of the "
+                        f"best mean over its reruns, which `confirm --reevaluated` confirms")
     _add_heartbeat_arg(p)
     _add_worker_args(p)
     _add_storage_args(p, "ENV.db")
@@ -417,7 +417,8 @@ def _confirm(args) -> None:
         if seeds > len(definition.confirm_seeds):
             raise ValueError(f"--seeds {seeds}: the study definition of {args.env} defines {len(definition.confirm_seeds)} seeds")
         if args.reevaluated and definition.given is not None:
-            raise ValueError(f"--reevaluated: {args.env} confirms the values its definition gives, not a search's picks")
+            raise ValueError(f"--reevaluated: {args.env} confirms the values its definition gives, not a search's "
+                             f"picks")
     except ValueError as error:
         fail(str(error))
     from harness.common_xi import stored_common_xi  # Optuna: once the arguments are good

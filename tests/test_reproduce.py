@@ -14,9 +14,10 @@ def test_the_quick_plan_covers_every_experiment_in_order():
     steps = plan("quick", Path("results/quick"), workers=4)
     names = [s.name.split(":")[0] for s in steps]
     # every search before the confirmations, whose common xi (C7) needs all four searches over xi
-    assert names == ["E1", "the regime", "E2 nowall", "E2 multiwall", "E2 push", "E2 multipush", "E2 nowall",
-                     "E2 multiwall", "E2 push", "E2 multipush", "E4 nav-curriculum", "E4 robot-curriculum", "the report"]
-    # 40 TPE trials per mode; 10 seeds x (best fixed, best xi, the common xi, 3 limited baselines); 10 x 3 per curriculum
+    assert names == ["E1", "the regime", *(f"E2 {env}" for env in ("nowall", "multiwall", "push", "multipush") * 2),
+                     "E4 nav-curriculum", "E4 robot-curriculum", "the report"]
+    # 40 TPE trials per mode; 10 seeds x (best fixed, best xi, the common xi, 3 limited baselines); 10 x 3 a
+    # curriculum
     assert [s.trials for s in steps[1:]] == [4] + [80] * 4 + [60] * 4 + [30, 30, 0]
     assert all(s.db.parent == Path("results/quick") for s in steps)
     assert set(steps[-1].command[steps[-1].command.index("--db") + 1:]) >= {str(s.db) for s in steps[:-1]}

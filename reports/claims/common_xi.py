@@ -33,7 +33,8 @@ def one_xi_for_every_env(e: Evidence) -> Claim:
         xi = common_xi(curves)
     except ValueError as error:
         return Claim("C7", paper, rule, units, (), NO_DATA, f"{error}: `make reproduce PROFILE={e.profile}` runs them")
-    evidence = [f"common ξ {xi:.3g}, each env's regret there: " + ", ".join(f"{c.env} {c.regret(xi):.1%}" for c in curves),
+    evidence = [f"common ξ {xi:.3g}, each env's regret there: " +
+                ", ".join(f"{c.env} {c.regret(xi):.1%}" for c in curves),
                 "leave one env out, its regret at the other three's ξ: " +
                 "; ".join(f"{t.env} {t.regret:.1%} (ξ {t.xi:.3g})" for t in leave_one_out(curves))]
     cases, found, absent = Cases(), [], []

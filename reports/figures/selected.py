@@ -83,7 +83,8 @@ def gather_selected(catalog: Catalog, profile: str) -> SelectedTable:
                 top = min(ref.complete, key=lambda r: r.value)
                 best[ref.plan.mode] = Best(ref.name, len(ref.complete), ref.pruned, ref.plan.budget,
                                            dict(top.params), top.value)
-                edges += [edge] if ref.plan.mode == "autotune" and (edge := _xi_edge(env, ref, top.params["xi"])) else []
+                if ref.plan.mode == "autotune" and (edge := _xi_edge(env, ref, top.params["xi"])):
+                    edges.append(edge)
         rows.append(SelectedRow(env, best.get("fixed"), best.get("autotune"), _paper(env)))
     return SelectedTable(tuple(rows), source(profile, refs), tuple(edges))
 
@@ -130,10 +131,10 @@ def selected_markdown(table: SelectedTable) -> str:
                      f"| {paper(row, 'n_b')} | {value(row.fixed, 'N_theta', 0)} | {paper(row, 'n_theta')} "
                      f"| {trials(row.fixed)} / {trials(row.autotune)} | {objective} |")
     if table.edges:
-        lines += ["", f"Where a best ξ sits at an edge of the range its study searched (its best trial in the outer "
-                      f"{EDGE:.0%} of it on a log scale, or the trials' smoothed curve, C7's quadratic in log ξ, lowest "
-                      f"at an end), the best may lie beyond the range; a study definition can widen it (docs/studies.md, "
-                      f"the TPE studies):"]
+        lines += ["", f"Where a best ξ sits at an edge of the range its study searched (its best trial in the "
+                      f"outer {EDGE:.0%} of it on a log scale, or the trials' smoothed curve, C7's quadratic in log "
+                      f"ξ, lowest at an end), the best may lie beyond the range; a study definition can widen it "
+                      f"(docs/studies.md, the TPE studies):"]
         lines += [f"- {e.env}: best ξ {e.best:.3f} in [{e.xi_range[0]:g}, {e.xi_range[1]:g}], at its "
                   f"{'top' if e.bound == e.xi_range[1] else 'bottom'}" +
                   (f"; the smoothed curve is lowest at ξ {e.smoothed:.3g}" if e.smoothed is not None else "") + "."
