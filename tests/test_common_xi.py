@@ -17,6 +17,7 @@ from harness.records import PAPER_ENVS, open_catalog
 from harness.storage import resolve
 from reports.claims import INCONCLUSIVE, NO_DATA, PARTLY, ClaimsTable, gather_claims
 from reports.claims.section import claims_markdown
+from reports.figures.selected import XiEdge, gather_selected, selected_markdown
 from rig.envs import CURRICULA
 from studies import load
 from studyrun import add_tpe_study, cli, snapshot, sqlite_url, study_of
@@ -175,3 +176,22 @@ def test_a_confirmation_of_another_xi_is_named_in_its_case(searched):
     [claim] = [c for c in gather_claims(open_catalog([str(searched)]), PROFILE).claims if c.id == "C7"]
     assert claim.verdict == INCONCLUSIVE and "? push: common ξ (its confirmation ran ξ 1.5) " in claim.evidence[2]
     assert f"reference's in multipush, nowall, multiwall, {', '.join(CURRICULA)}: `make reproduce" in claim.missing
+
+
+def test_the_selected_values_say_where_a_best_xi_sits_at_the_edge_of_its_range(tmp_path):
+    url = sqlite_url(tmp_path / "edge.db")
+    xis = np.geomspace(0.1, 2.0, 12)
+    add_tpe_study(url, "push", "autotune", PROFILE, [({"xi": float(x)}, distance("push", x)) for x in xis])
+    # nowall's distance still falls at the top of the range: its best, and its curve's lowest, are at 2
+    add_tpe_study(url, "nowall", "autotune", PROFILE, [({"xi": float(x)}, 10 - np.log(x)) for x in xis])
+    # multiwall's single trials are best near the top (1.9, in the outer 5%), its smoothed curve inside
+    add_tpe_study(url, "multiwall", "autotune", PROFILE,
+                  [({"xi": float(x)}, distance("multiwall", x)) for x in xis] + [({"xi": 1.9}, 1.0)])
+    table = gather_selected(open_catalog([str(tmp_path / "edge.db")]), PROFILE)
+    nowall, multiwall = table.edges
+    assert nowall == XiEdge("nowall", (0.1, 2.0), 2.0, 2.0, 2.0)
+    assert (multiwall.env, multiwall.best, multiwall.bound) == ("multiwall", 1.9, 2.0)
+    assert 1.0 < multiwall.smoothed < 1.5  # pulled up from 1 by the lucky trial, still inside the range
+    text = selected_markdown(table)
+    assert "- nowall: best ξ 2.000 in [0.1, 2], at its top; the smoothed curve is lowest at ξ 2." in text
+    assert "push:" not in text and "a study definition can widen it (docs/studies.md" in text

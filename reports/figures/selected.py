@@ -96,7 +96,7 @@ def _xi_edge(env: str, ref: StudyRef, best: float) -> XiEdge | None:
     try:
         smoothed = XiCurve(env, tuple(r.params["xi"] for r in ref.complete), tuple(r.value for r in ref.complete),
                            ref.plan.xi).lowest[0]
-    except ValueError:  # too few trials to fit
+    except ValueError:  # too few trials to fit a curve, or one that falls below 0
         smoothed = None
     ends = [bound for bound, near in ((low, position <= EDGE), (high, position >= 1 - EDGE)) if near] + \
         [bound for bound in (low, high) if smoothed is not None and np.isclose(smoothed, bound)]
