@@ -77,6 +77,12 @@ def test_make_hands_the_pruner_to_study():
     assert "--pruner" not in make_dry_run("study")  # the default: unpruned studies, as the reproduction compares them
 
 
+def test_make_hands_the_reevaluation_to_study_and_its_pick_to_confirm():
+    assert "--reevaluate '3'" in make_dry_run("study", "REEVALUATE=3")
+    assert "--reevaluated" in make_dry_run("confirm", "REEVALUATED=1")
+    assert "--reevaluate" not in make_dry_run("study") + make_dry_run("confirm")  # the default: the paper's pick
+
+
 def test_make_hands_bf16_to_study_and_confirm():
     for target in ("study", "confirm"):
         assert "--bf16" in make_dry_run(target, "BF16=1")
