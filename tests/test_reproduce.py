@@ -13,17 +13,28 @@ from studyrun import alive, children, running_trials
 def test_the_quick_plan_covers_every_experiment_in_order():
     steps = plan("quick", Path("results/quick"), workers=4)
     names = [s.name.split(":")[0] for s in steps]
-    assert names == ["E1", "the regime", *[f"{e} {env}" for env in ("nowall", "multiwall", "push", "multipush")
-                                           for e in ("E2", "E2", "E5")],
-                     "E4 nav-curriculum", "E4 robot-curriculum", "the report"]
-    # 40 TPE trials per mode; 10 seeds x (best fixed, best xi, 3 limited baselines); E5: 10 seeds x (the paper's
-    # counts, 3 limited baselines); 10 x 2 per curriculum
-    assert [s.trials for s in steps[1:]] == [4] + [80, 50, 40] * 4 + [20, 20, 0]
-    e5 = steps[4]
-    assert e5.command[:4] == ("rig_autotune", "sensitivity", "--env", "nowall") and e5.db == steps[3].db
-    assert e5.studies == ("nowall-sensitivity-quick",) and e5.drains and e5.trial_cpu_s == steps[3].trial_cpu_s
+    # every search (and E5) before the confirmations, whose common xi (C7) needs all four searches over xi
+    envs = ("nowall", "multiwall", "push", "multipush")
+    assert names == ["E1", "the regime", *(f"{e} {env}" for env in envs for e in ("E2", "E5")),
+                     *(f"E2 {env}" for env in envs), "E4 nav-curriculum", "E4 robot-curriculum", "the report"]
+    # 40 TPE trials per mode; E5: 10 seeds x (the paper's counts, 3 limited baselines); 10 seeds x (best fixed,
+    # best xi, the common xi, 3 limited baselines); 10 x 3 a curriculum
+    assert [s.trials for s in steps[1:]] == [4] + [80, 40] * 4 + [60] * 4 + [30, 30, 0]
+    e5 = steps[3]
+    assert e5.command[:4] == ("rig_autotune", "sensitivity", "--env", "nowall") and e5.db == steps[2].db
+    assert e5.studies == ("nowall-sensitivity-quick",) and e5.drains and e5.trial_cpu_s == steps[2].trial_cpu_s
     assert all(s.db.parent == Path("results/quick") for s in steps)
     assert set(steps[-1].command[steps[-1].command.index("--db") + 1:]) >= {str(s.db) for s in steps[:-1]}
+    searches = [str(Path("results/quick") / f"{env}.db") for env in ("nowall", "multiwall", "push", "multipush")]
+    for confirm in steps[6:12]:
+        at = confirm.command.index("--common-xi-from")
+        assert list(confirm.command[at + 1:at + 5]) == searches
+
+
+def test_a_plan_of_some_e2_envs_confirms_no_common_xi():
+    steps = plan("quick", Path("results/quick"), 4, ("push",))
+    assert [s.trials for s in steps[2:-1]] == [80, 50, 20, 20]  # a later plan of all four adds the common xi's runs
+    assert not any("--common-xi-from" in s.command for s in steps)
 
 
 def test_the_report_of_a_part_of_the_plan_reads_every_db_already_in_the_folder(tmp_path):
