@@ -10,8 +10,11 @@ elbo_convention (the units of its -ELBO), worker (host:pid), cpu (rig.device.cpu
 measured, which differ by 2.4x between CPUs of one name), pretrain (the ElboTerms of its pretrained
 VAE: L after pretraining, what the rule sees first), series (a list per epochs.csv column, one
 entry per epoch), cost (totals), and after an exception its error (the worker records it, whatever
-raised); as intermediate values (single-objective studies) the image distance of every epoch; as an
-artifact the evaluation trajectories (`trajectories.npz`, id in the user attribute trajectories_artifact).
+raised); as intermediate values (single-objective studies) the image distance of every epoch; as artifacts the
+evaluation trajectories (`trajectories.npz`, id in the user attribute trajectories_artifact) and, for each video
+epoch of its config (the last, by default), its rollout video and goal strip (rig.video; ids by epoch in
+video_artifacts and goal_strip_artifacts), which optuna-dashboard shows. Its epochs' scalars, video and strip also
+go to TensorBoard event files in a folder of its own (rig.tensorboard_log).
 Runs with the same env, pretraining seed and VAE settings share one pretrained VAE (rig.pretrain_cache),
 kept in the artifact folder's `pretrained/` for every worker: a TPE search pretrains once (its plan's
 vae_seed), a confirmation study once per seed.
@@ -23,6 +26,7 @@ attempt began (0: from the start). Its cost's wall_s and cpu_s count this attemp
 from __future__ import annotations
 
 import dataclasses
+import io
 import os
 import socket
 import tempfile
@@ -40,7 +44,9 @@ from rig.checkpoint import TrainerState
 from rig.config import TrainConfig, make_config
 from rig.device import cpu_name
 from rig.pretrain_cache import PretrainCache
+from rig.tensorboard_log import TensorBoardLog
 from rig.trainer import EpochStats, epochs_of, train
+from rig.video import Rollouts, png, strip_name, video_name
 
 TRAJECTORIES = "trajectories.npz"
 
@@ -70,18 +76,20 @@ def _configure(trial: optuna.Trial, plan: StudyPlan, threads: int, device: str) 
 
 def run_trial(trial: optuna.Trial, plan: StudyPlan, artifacts: FileSystemArtifactStore, threads: int,
               device: str = "cpu", pretrain_cache: PretrainCache | None = None, checkpoint: Path | None = None,
-              resume: TrainerState | None = None, weights: Path | None = None) -> list[float]:
+              resume: TrainerState | None = None, weights: Path | None = None,
+              tensorboard: Path | None = None) -> list[float]:
     """`pretrain_cache`: where pretrained VAEs are shared; `checkpoint`: the file the run's state is saved to
     after every epoch; `resume`: the state an earlier attempt of this trial saved, whose epochs open the
     recorded series (user attribute resumed_from_epoch: the first epoch this attempt trains); `weights`: the
-    file the run's networks are saved to after its last epoch (rig.checkpoint.RunWeights)."""
+    file the run's networks are saved to after its last epoch (rig.checkpoint.RunWeights); `tensorboard`: the
+    folder of its event files."""
     config = _configure(trial, plan, threads, device)
     trial.set_user_attr("config", dataclasses.asdict(config))
     trial.set_user_attr("elbo_convention", config.elbo_convention)  # the units of every L the trial records
     trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
     trial.set_user_attr("cpu", cpu_name())
     trial.set_user_attr("resumed_from_epoch", resume.epochs_done if resume else 0)
-    recorder = Recorder(trial, intermediate=len(plan.objectives) == 1)
+    recorder = Recorder(trial, intermediate=len(plan.objectives) == 1, tensorboard=tensorboard)
     wall, cpu = time.perf_counter(), time.process_time()
 
     def save():
@@ -111,20 +119,27 @@ def objective_values(plan: StudyPlan, image_distances: list[float], cost: dict) 
 
 
 class Recorder:
-    """The trainer callback: intermediate values every epoch, the rest when the trial ends."""
+    """The trainer callback: intermediate values and TensorBoard's events every epoch (`tensorboard`: their folder),
+    the rest when the trial ends."""
 
-    def __init__(self, trial: optuna.Trial, intermediate: bool):
+    def __init__(self, trial: optuna.Trial, intermediate: bool, tensorboard: Path | None = None):
         self.trial = trial
         self.intermediate = intermediate
         self.rows: list[dict] = []
         self.positions: list[np.ndarray] = []
         self.goal_positions: list[np.ndarray] = []
+        self.rollouts: dict[int, Rollouts] = {}
         self.cost: dict = {}
+        self.board = TensorBoardLog(tensorboard) if tensorboard is not None else None
 
     def __call__(self, stats: EpochStats) -> None:
         self.rows.append({key: _plain(value) for key, value in stats.row().items()})
         self.positions.append(stats.positions)
         self.goal_positions.append(stats.goal_positions)
+        if stats.rollouts is not None:
+            self.rollouts[stats.epoch] = stats.rollouts
+        if self.board is not None:
+            self.board(stats)
         if not self.intermediate:  # Optuna keeps intermediate values, and prunes, in single-objective studies only
             return
         self.trial.report(stats.image_distance, stats.epoch)
@@ -146,14 +161,25 @@ class Recorder:
             "wall_s": wall_s, "cpu_s": cpu_s,
         }
         self.trial.set_user_attr("cost", self.cost)
+        if self.board is not None:
+            self.board.close()
         if not self.rows:
             return
         with tempfile.TemporaryDirectory() as folder:
-            path = Path(folder) / TRAJECTORIES
-            np.savez_compressed(path, epoch=np.asarray(series["epoch"]), positions=np.stack(self.positions),
+            def upload(name: str, contents: bytes) -> str:
+                (Path(folder) / name).write_bytes(contents)
+                return upload_artifact(artifact_store=artifacts, file_path=str(Path(folder) / name),
+                                       study_or_trial=self.trial)
+
+            buffer = io.BytesIO()
+            np.savez_compressed(buffer, epoch=np.asarray(series["epoch"]), positions=np.stack(self.positions),
                                 goal_positions=np.stack(self.goal_positions))
-            artifact_id = upload_artifact(artifact_store=artifacts, file_path=str(path), study_or_trial=self.trial)
-        self.trial.set_user_attr("trajectories_artifact", artifact_id)
+            self.trial.set_user_attr("trajectories_artifact", upload(TRAJECTORIES, buffer.getvalue()))
+            if self.rollouts:  # JSON's keys are strings; harness.records reads them back as epochs
+                self.trial.set_user_attr("video_artifacts", {str(epoch): upload(video_name(epoch), r.video())
+                                                             for epoch, r in self.rollouts.items()})
+                self.trial.set_user_attr("goal_strip_artifacts", {str(epoch): upload(strip_name(epoch), png(r.strip()))
+                                                                  for epoch, r in self.rollouts.items()})
 
 
 def _plain(value):

@@ -237,7 +237,8 @@ def _record(study: optuna.Study, target: StorageTarget, plan: StudyPlan, state: 
     trial.set_user_attr("elbo_convention", state.config["elbo_convention"])
     trial.set_user_attr("member", member)
     trial.set_user_attr("cpu", cpu_name())  # Ray's members ran on this machine
-    recorder = Recorder(trial, intermediate=True)
+    # its lineage's curves in TensorBoard beside the TPE trials' (no video: a checkpoint keeps no frames)
+    recorder = Recorder(trial, intermediate=True, tensorboard=target.trial_tensorboard(study.study_name, trial.number))
     epochs = epochs_of(state)
     for stats in epochs:
         recorder(stats)

@@ -28,6 +28,7 @@ from harness.choices import cost_value
 from harness.plan import PLAN_ATTR, StudyPlan
 from harness.storage import ARTIFACTS_ATTR, resolve, shown_url
 from rig.envs import CURRICULA, ENV_IDS
+from rig.video import read_image
 
 ELBO_DIVERSITY_ATTR = "elbo_diversity"
 """the study user attribute that marks an E1 study (experiments.elbo_diversity) and holds its settings"""
@@ -134,6 +135,10 @@ class Run:
     pretrain_neg_elbo: float | None
     """L after pretraining, None where not recorded"""
     trajectories_artifact: str | None
+    videos: Mapping[int, str]
+    """the artifact id of the rollout video of each epoch recorded (rig.video); {} for runs of older code"""
+    goal_strips: Mapping[int, str]
+    """the artifact id of the goal strip of each epoch recorded"""
     error: bool
     """a FAIL whose objective raised (not retried)"""
     started: datetime | None
@@ -153,8 +158,13 @@ class Run:
                    params=trial.params, method=a.get("method"), mode=a.get("mode"), seed=a.get("seed"),
                    series={k: tuple(v) for k, v in a.get("series", {}).items()}, cost=Cost.from_attr(a.get("cost", {})),
                    config=a.get("config"), pretrain_neg_elbo=a.get("pretrain", {}).get("neg_elbo"),
-                   trajectories_artifact=a.get("trajectories_artifact"), error="error" in a,
+                   trajectories_artifact=a.get("trajectories_artifact"), videos=_by_epoch(a.get("video_artifacts")),
+                   goal_strips=_by_epoch(a.get("goal_strip_artifacts")), error="error" in a,
                    started=trial.datetime_start, ended=trial.datetime_complete, attrs=a)
+
+
+def _by_epoch(ids: Mapping[str, str] | None) -> dict[int, str]:
+    return {int(epoch): artifact for epoch, artifact in (ids or {}).items()}
 
 
 @dataclass(frozen=True)
@@ -211,17 +221,24 @@ class StudyRef:
         though its budget counts them."""
         return sum(r.state == TrialState.PRUNED for r in self.runs)
 
-    def trajectories(self, artifact_id: str) -> dict[str, np.ndarray]:
-        """The arrays of a run's trajectories.npz (epoch, positions, goal_positions); ValueError if the artifact
-        is not in the store."""
+    def artifact(self, artifact_id: str) -> bytes:
+        """An artifact's bytes; ValueError if it is not in the store."""
         store = FileSystemArtifactStore(str(self.artifacts))
         try:
             with store.open_reader(artifact_id) as reader:
-                data = reader.read()
+                return reader.read()
         except ArtifactNotFound:
             raise ValueError(f"artifact {artifact_id} is not in {self.artifacts}") from None
-        with np.load(io.BytesIO(data)) as arrays:
+
+    def trajectories(self, artifact_id: str) -> dict[str, np.ndarray]:
+        """The arrays of a run's trajectories.npz (epoch, positions, goal_positions); ValueError if the artifact
+        is not in the store."""
+        with np.load(io.BytesIO(self.artifact(artifact_id))) as arrays:
             return {key: arrays[key] for key in arrays.files}
+
+    def image(self, artifact_id: str) -> np.ndarray:
+        """The RGB pixels of an image artifact (a goal strip); ValueError if it is not in the store."""
+        return read_image(self.artifact(artifact_id))
 
 
 @dataclass(frozen=True)

@@ -42,6 +42,8 @@ PRETRAINED = "pretrained"
 """the artifact folder's subfolder of pretrained VAEs (rig.pretrain_cache)"""
 CHECKPOINTS = "checkpoints"
 """the artifact folder's subfolder of running trials' checkpoints (rig.checkpoint)"""
+TENSORBOARD = "tensorboard"
+"""the artifact folder's subfolder of the trials' TensorBoard event files (rig.tensorboard_log)"""
 ARTIFACTS_ATTR = "artifacts"
 """the study user attribute naming the artifact folder of its trials (absolute), for the reports"""
 _SQLITE_HEADER = b"SQLite format 3\x00"
@@ -125,6 +127,20 @@ class StorageTarget:
         """Folder of the finished trials' networks, `<study>/trial-<number>.pt` (rig.checkpoint.RunWeights): the
         best trials' (Keep.all_weights: every COMPLETE trial's), what a replay of a trial's policy loads."""
         return self.artifacts / WEIGHTS
+
+    def trial_weights(self, study: str, number: int) -> Path:
+        """The networks of trial `number` of `study`, in `weights`."""
+        return self.weights / study / f"trial-{number}.pt"
+
+    @property
+    def tensorboard(self) -> Path:
+        """Folder of the trials' TensorBoard event files, `<study>/trial-<number>/`: `tensorboard --logdir` on it
+        shows every trial of every study of the storage, named by both."""
+        return self.artifacts / TENSORBOARD
+
+    def trial_tensorboard(self, study: str, number: int) -> Path:
+        """The event files' folder of trial `number` of `study`, in `tensorboard`."""
+        return self.tensorboard / study / f"trial-{number}"
 
     def pretrain_cache(self) -> PretrainCache:
         """Pretrained VAEs shared by the study's trials, beside their artifacts (derived data: safe to delete)."""
@@ -348,3 +364,24 @@ def load_study(storage: RDBStorage, name: str, sampler: optuna.samplers.BaseSamp
         raise ValueError(f"no study {name!r} in this storage; it holds: {', '.join(names) or 'none'}")
     return optuna.load_study(study_name=name, storage=storage, sampler=sampler,
                              pruner=pruner or optuna.pruners.NopPruner())
+
+
+def kept_weights(target: StorageTarget, name: str, number: int | None = None) -> tuple[int, Path]:
+    """The number and the weights file (rig.checkpoint.RunWeights) of trial `number` of study `name`, by default its
+    best; ValueError with one line where the study, the trial or its file is not there."""
+    study = load_study(target.open(), name)
+    if number is None:
+        if len(study.directions) > 1:
+            raise ValueError(f"{name} is multi-objective, with no one best trial: give --trial N, a trial of its "
+                             "Pareto front")
+        try:
+            number = study.best_trial.number
+        except ValueError:
+            raise ValueError(f"{name} has no COMPLETE trial yet") from None
+    if not any(t.number == number for t in study.get_trials(deepcopy=False)):
+        raise ValueError(f"{name} has no trial {number}")
+    path = target.trial_weights(name, number)
+    if not path.exists():
+        raise ValueError(f"trial {number} of {name} kept no weights in {str(path.parent)!r}: a study keeps its best "
+                         "trials' (`--keep-weights all` keeps every COMPLETE trial's)")
+    return number, path

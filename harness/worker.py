@@ -169,7 +169,8 @@ def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int, d
             signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)  # a pending interrupt lands in this try
             resume = _resume_state(j, trial, checkpoint)
             values = run_trial(trial, j.plan, target.artifact_store(), threads, device, target.pretrain_cache(),
-                               checkpoint, resume, target.weights / j.name / f"trial-{trial.number}.pt")
+                               checkpoint, resume, target.trial_weights(j.name, trial.number),
+                               target.trial_tensorboard(j.name, trial.number))
             if not all(map(math.isfinite, values)):
                 raise ValueError(f"the objective is {values}")
             line = (f"{shown_params(trial.params)}: {', '.join(f'{v:.4g}' for v in values)} "
@@ -201,13 +202,13 @@ def _run(j: _Joined, trial: optuna.Trial, target: StorageTarget, threads: int, d
     if line != _MEANWHILE and not interrupted and not keep.checkpoints:  # no attempt of this trial will follow
         delete(checkpoint)
     if not keep.all_weights and not interrupted:
-        _keep_best_weights(j, target.weights / j.name)
+        _keep_best_weights(j, target)
     _say(f"{j.name} trial {trial.number} {line}")
     if interrupted:
         raise KeyboardInterrupt
 
 
-def _keep_best_weights(j: _Joined, folder: Path) -> None:
+def _keep_best_weights(j: _Joined, target: StorageTarget) -> None:
     """Removes the weights of the study's ended trials that no other COMPLETE trial is worse than in every value:
     the best (ties too), or a multi-objective study's Pareto front, stay. From one read of the trials, after this
     worker's tell: a trial still running there (its file saved before its tell) is its own worker's to judge, so
@@ -218,7 +219,7 @@ def _keep_best_weights(j: _Joined, folder: Path) -> None:
     best = {n for n, v in done if not any(w != v and all(a <= b for a, b in zip(w, v)) for _, w in done)}
     for t in trials:
         if t.state.is_finished() and t.number not in best:
-            (folder / f"trial-{t.number}.pt").unlink(missing_ok=True)
+            target.trial_weights(j.name, t.number).unlink(missing_ok=True)
 
 
 def _checkpoint_path(j: _Joined, target: StorageTarget, trial_id: int) -> Path:

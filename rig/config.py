@@ -133,6 +133,12 @@ class TrainConfig:
     """fraction relabelled with a fresh prior sample z ~ N(0, I)"""
     # the rest (0.3) are relabelled with a future next-observation of the same episode
 
+    # --- what a run shows (rig.video); no number of the run depends on it ---
+    video_epochs: tuple[int, ...] = (-1,)
+    """epochs whose evaluation is recorded as a video and a goal strip (negative: from the end, -1 the last; () none)"""
+    video_episodes: int = 1
+    """evaluation episodes in each video (the first ones); the goal strip shows every one"""
+
     def __post_init__(self):
         _check(self.mode in ("autotune", "fixed"), f"mode must be 'autotune' or 'fixed', got {self.mode!r}")
         _check(math.isfinite(self.xi) and self.xi > 0, f"xi must be finite and > 0, got {self.xi}")
@@ -144,7 +150,7 @@ class TrainConfig:
                f"elbo_convention must be one of {', '.join(get_args(Convention))}, got {self.elbo_convention!r}")
         for name in ("n_e", "n_b", "n_theta", "n_min", "n_b_min", "epochs", "max_path_length", "eval_episodes",
                      "latent_dim", "batch_size", "vae_batch_size", "elbo_batches", "elbo_batch_size",
-                     "vae_pretrain_batch_size"):
+                     "vae_pretrain_batch_size", "video_episodes"):
             _check(getattr(self, name) >= 1, f"{name} must be >= 1, got {getattr(self, name)}")
         for name in ("warmup_steps", "vae_pretrain_epochs", "vae_batches", "threads"):
             _check(getattr(self, name) >= 0, f"{name} must be >= 0, got {getattr(self, name)}")
@@ -169,6 +175,14 @@ class TrainConfig:
         _check(self.curriculum_scale > 0, f"curriculum_scale must be > 0, got {self.curriculum_scale}")
         _check(0 < self.gamma <= 1 and 0 < self.tau <= 1, "gamma and tau must be in (0, 1]")
         _check(len(self.hidden_sizes) >= 1 and min(self.hidden_sizes) >= 1, "hidden_sizes must be positive")
+        _check(self.video_episodes <= self.eval_episodes,
+               f"video_episodes ({self.video_episodes}) must be <= eval_episodes ({self.eval_episodes})")
+        _check(all(-self.epochs <= e < self.epochs for e in self.video_epochs),
+               f"video_epochs must be epochs of the run, -{self.epochs} to {self.epochs - 1}, got {self.video_epochs}")
+
+    def records_video(self, epoch: int) -> bool:
+        """Whether epoch `epoch`'s evaluation is recorded (video_epochs)."""
+        return epoch in {e % self.epochs for e in self.video_epochs}
 
     @property
     def pretrain_seed(self) -> int:
@@ -185,6 +199,8 @@ class TrainConfig:
             values["hidden_sizes"] = tuple(values["hidden_sizes"])
         if values.get("schedule") is not None:  # JSON gives lists back
             values["schedule"] = tuple(map(tuple, values["schedule"]))
+        if "video_epochs" in values:
+            values["video_epochs"] = tuple(values["video_epochs"])
         return cls(**values)
 
 

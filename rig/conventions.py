@@ -1,11 +1,19 @@
 """What the VAE's stored numbers mean, apart from the VAE (and torch), so that what reads them (the reports) need
-not load it: the image shape and the conventions of L's reconstruction weight (rig.vae's docstring)."""
+not load it: the image shape, the image distance and the conventions of L's reconstruction weight (rig.vae's
+docstring)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 IMAGE_SHAPE = (3, 48, 48)
+
+
+def image_distance(image: np.ndarray, goal_image: np.ndarray) -> float:
+    """||x - x_g||_2 over the 6912 values of two uint8 images, each value scaled to [0, 1]: the paper's measure."""
+    return float(np.linalg.norm((image.astype(np.float32) - goal_image.astype(np.float32)) / 255.0))
 
 
 @dataclass(frozen=True)

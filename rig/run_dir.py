@@ -1,6 +1,7 @@
-"""A run's output folder: config.json, epochs.csv (a row per epoch) and trajectories.npz; checkpoint.pt, the run's
-whole state after its last epoch (rig.checkpoint: what `train --resume` continues from, removed once the run
-ends); weights.pt once it has ended (rig.checkpoint.RunWeights: its policy, Q-networks and VAE).
+"""A run's output folder: config.json, epochs.csv (a row per epoch) and trajectories.npz; the TensorBoard event
+files (rig.tensorboard_log); at each video epoch video-epoch-N.webp and goals-epoch-N.png (rig.video); checkpoint.pt,
+the run's whole state after its last epoch (rig.checkpoint: what `train --resume` continues from, removed once the
+run ends); weights.pt once it has ended (rig.checkpoint.RunWeights: its policy, Q-networks and VAE).
 
 Each epoch is written as it ends, so a run that stops (NaN, Ctrl-C, kill -9) keeps every finished epoch. No run
 writes over another: `open_run` refuses a folder that holds a run unless told to resume it or to replace it.
@@ -17,11 +18,15 @@ import numpy as np
 
 from rig.checkpoint import TrainerState, delete, load
 from rig.config import TrainConfig
+from rig.tensorboard_log import EVENTS, TensorBoardLog
 from rig.trainer import EpochStats, check_resumable, epochs_of
+from rig.video import STRIP_SUFFIX, VIDEO_SUFFIX, png, strip_name, video_name
 
 CONFIG, EPOCHS, TRAJECTORIES, CHECKPOINT, WEIGHTS = ("config.json", "epochs.csv", "trajectories.npz", "checkpoint.pt",
                                                      "weights.pt")
 """the files of a run folder"""
+SERIES_FILES = (EVENTS, f"video-epoch-*{VIDEO_SUFFIX}", f"goals-epoch-*{STRIP_SUFFIX}")
+"""the patterns of its files of which it has one, or one per video epoch"""
 
 
 def ensure_writable(out: Path) -> Path:
@@ -64,6 +69,9 @@ def open_run(out: Path, config: TrainConfig, resume: bool = False,
         delete(out / CHECKPOINT)
         for name in (CONFIG, EPOCHS, TRAJECTORIES, WEIGHTS):
             (out / name).unlink(missing_ok=True)
+        for pattern in SERIES_FILES:
+            for path in out.glob(pattern):
+                path.unlink()
     return RunWriter(out, config, epochs_of(state) if state else ()), state
 
 
@@ -83,6 +91,7 @@ class RunWriter:
         (self.out / TRAJECTORIES).unlink(missing_ok=True)
         self._positions: list[np.ndarray] = []
         self._goals: list[np.ndarray] = []
+        self.board = TensorBoardLog(self.out)
         for stats in done:  # rewritten from the checkpoint: a run killed after its save kept one row fewer
             self(stats)
 
@@ -100,7 +109,13 @@ class RunWriter:
         tmp = self.out / "trajectories.tmp.npz"
         np.savez_compressed(tmp, positions=np.stack(self._positions), goal_positions=np.stack(self._goals))
         os.replace(tmp, self.out / TRAJECTORIES)
+        if stats.rollouts is not None:
+            (self.out / video_name(stats.epoch)).write_bytes(stats.rollouts.video())
+            (self.out / strip_name(stats.epoch)).write_bytes(png(stats.rollouts.strip()))
+        self.board(stats)
 
     def finished(self) -> None:
-        """The run has ended and saved its weights: its checkpoint (the buffer's frames, up to hundreds of MB) goes."""
+        """The run has ended and saved its weights: its checkpoint (the buffer's frames, up to hundreds of MB) goes,
+        and its event files are closed."""
         delete(self.checkpoint)
+        self.board.close()

@@ -2,8 +2,9 @@
 
 Before the first epoch: VAE pretraining on goal images, then warm-up steps by the initial policy.
 Each epoch: counts (auto-tuned from the previous epoch's -beta-ELBO, or fixed), exploration (N_e
-steps), N_theta SAC updates, deterministic evaluation, VAE fine-tuning, re-encoding of every stored
-frame and the held-out -beta-ELBO. The callback sees every epoch; it may raise to stop the run.
+steps), N_theta SAC updates, deterministic evaluation (recorded at the config's video epochs), VAE fine-tuning,
+re-encoding of every stored frame and the held-out -beta-ELBO. The callback sees every epoch; it may raise to stop
+the run.
 After each epoch the run's whole state may be saved (rig.checkpoint); a run resumed from it gives the
 epochs the uninterrupted run gives, in every quantity but the timings.
 """
@@ -26,6 +27,7 @@ from rig.autotune import EpochCounts, epoch_counts
 from rig.buffer import LatentReplayBuffer
 from rig.checkpoint import CheckpointError, RunWeights, TrainerState, save, save_weights
 from rig.config import TrainConfig
+from rig.conventions import image_distance
 from rig.device import frames_device
 from rig.envs import FRAME_SHAPE, env_schedule, make_env
 from rig.errors import one_line
@@ -33,6 +35,7 @@ from rig.pretrain_cache import Pretrained, PretrainCache, key
 from rig.sac import SAC
 from rig.memory import keep_freed_memory
 from rig.vae import ConvVAE, ElboTerms, VAETrainer
+from rig.video import Rollouts
 
 
 class NonFiniteLossError(RuntimeError):
@@ -83,16 +86,33 @@ class EpochStats:
     policy_loss: float
     alpha: float
     explore_s: float
+    """wall seconds of exploration"""
     update_s: float
+    """wall seconds of the SAC updates"""
     eval_s: float
+    """wall seconds of the evaluation (its recording included)"""
     vae_s: float
+    """wall seconds of the VAE's fine-tuning, re-encoding and L"""
     wall_s: float
     """wall time of this epoch"""
+    explore_cpu_s: float
+    """CPU seconds of the process (all its threads) in exploration"""
+    update_cpu_s: float
+    """CPU seconds in the SAC updates"""
+    eval_cpu_s: float
+    """CPU seconds in the evaluation"""
+    vae_cpu_s: float
+    """CPU seconds in the VAE's fine-tuning, re-encoding and L"""
+    cpu_s: float
+    """CPU seconds of this epoch"""
     positions: np.ndarray = field(repr=False, compare=False)
     """(eval episodes, l + 1, d): info["position"] at every eval step (the point's or the end effector's xy in
     the built-in envs; a user's env keeps its d)"""
     goal_positions: np.ndarray = field(repr=False, compare=False)
     """(eval episodes, d): info["goal_position"]"""
+    rollouts: Rollouts | None = field(default=None, repr=False, compare=False)
+    """at a video epoch (TrainConfig.records_video) its evaluation's frames, else None (and in a resumed run's
+    earlier epochs: a checkpoint keeps no frames)"""
 
     def row(self) -> dict:
         """The scalar fields, one CSV row."""
@@ -178,9 +198,11 @@ def pretrain(config: TrainConfig, cache: PretrainCache | None = None) -> ElboTer
 _DEFAULTS = dataclasses.asdict(TrainConfig())
 """what a field added since a checkpoint was saved meant before it existed"""
 
-RESUMABLE = frozenset({"epochs", "threads", "n_e", "n_b", "n_theta", "xi"})
+RESUMABLE = frozenset({"epochs", "threads", "n_e", "n_b", "n_theta", "xi", "video_epochs", "video_episodes"})
 """the config fields in which a resumed run may differ from the one that saved the state: its length,
-its threads, and the counts from the next epoch on (population-based training changes them)"""
+its threads, the counts from the next epoch on (population-based training changes them) and what it records"""
+_UNRECORDED = {name: math.nan for name in ("explore_cpu_s", "update_cpu_s", "eval_cpu_s", "vae_cpu_s", "cpu_s")}
+"""the epoch quantities that a checkpoint saved before they were recorded lacks"""
 
 
 def train(config: TrainConfig, callback: Callback | None = None, pretrain_cache: PretrainCache | None = None,
@@ -195,7 +217,7 @@ def train(config: TrainConfig, callback: Callback | None = None, pretrain_cache:
     run = _resumed(config, schedule, resume) if resume is not None else _fresh(config, schedule, pretrain_cache)
     stage_of = dict(schedule)
     for epoch in range(len(run.history), config.epochs):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         if epoch in stage_of and stage_of[epoch] != run.env_name:  # a curriculum switch, unannounced
             run.switch(stage_of[epoch], list(stage_of).index(epoch))
         neg_elbo = run.history[-1].neg_elbo if run.history else None
@@ -204,17 +226,18 @@ def train(config: TrainConfig, callback: Callback | None = None, pretrain_cache:
         run.buffer.set_capacity(counts.n_b)
         _explore(run.env, run.vae, run.sac, run.buffer, counts.n_e, run.goal_rng)
         env_steps += counts.n_e
-        explored = time.perf_counter()
+        explored, explored_cpu = time.perf_counter(), time.process_time()
 
         losses = _update_policy(run.sac, run.buffer, counts, config, epoch)
         grad_updates += counts.n_theta
-        updated = time.perf_counter()
+        updated, updated_cpu = time.perf_counter(), time.process_time()
 
-        evaluation = _evaluate(run.eval_env, run.vae, run.sac, config.eval_episodes, config.max_path_length)
-        evaluated = time.perf_counter()
+        evaluation = evaluate(run.eval_env, run.vae, run.sac, config.eval_episodes, config.max_path_length,
+                              config.video_episodes if config.records_video(epoch) else 0)
+        evaluated, evaluated_cpu = time.perf_counter(), time.process_time()
 
         elbo = _finetune_vae(run.vae_trainer, run.buffer, config, epoch)
-        done = time.perf_counter()
+        done, done_cpu = time.perf_counter(), time.process_time()
 
         stats = EpochStats(
             epoch=epoch, env=run.env_name, n_e=counts.n_e, n_b=counts.n_b, n_theta=counts.n_theta,
@@ -224,8 +247,10 @@ def train(config: TrainConfig, callback: Callback | None = None, pretrain_cache:
             env_steps=env_steps, grad_updates=grad_updates, buffer_size=len(run.buffer),
             buffer_bytes=run.buffer.nbytes,
             **losses, explore_s=explored - start, update_s=updated - explored, eval_s=evaluated - updated,
-            vae_s=done - evaluated, wall_s=done - start,
-            positions=evaluation.positions, goal_positions=evaluation.goal_positions,
+            vae_s=done - evaluated, wall_s=done - start, explore_cpu_s=explored_cpu - start_cpu,
+            update_cpu_s=updated_cpu - explored_cpu, eval_cpu_s=evaluated_cpu - updated_cpu,
+            vae_cpu_s=done_cpu - evaluated_cpu, cpu_s=done_cpu - start_cpu,
+            positions=evaluation.positions, goal_positions=evaluation.goal_positions, rollouts=evaluation.rollouts,
         )
         run.history.append(stats)
         if checkpoint is not None:
@@ -289,7 +314,7 @@ class _Run:
                           q_target=self.sac.q_target.state_dict())
 
 
-def _new_sac(config: TrainConfig, action_dim: int) -> SAC:
+def new_sac(config: TrainConfig, action_dim: int) -> SAC:
     return SAC(config.latent_dim, action_dim, config.hidden_sizes, policy_lr=config.policy_lr, q_lr=config.q_lr,
                alpha_lr=config.alpha_lr, gamma=config.gamma, tau=config.tau, bf16=config.sac_bf16,
                device=config.device)
@@ -306,7 +331,7 @@ def _fresh(config: TrainConfig, schedule: tuple[tuple[int, str], ...], cache: Pr
     setup = _start(config, env_name, cache)
     action_dim = int(np.prod(setup.env.action_space.shape))
     run = _Run(config=config, action_dim=action_dim, env_name=env_name, env=setup.env, eval_env=setup.eval_env,
-               vae_trainer=setup.vae_trainer, sac=_new_sac(config, action_dim),
+               vae_trainer=setup.vae_trainer, sac=new_sac(config, action_dim),
                buffer=_new_buffer(config, action_dim, setup.buffer_rng), goal_rng=setup.goal_rng,
                pretrain=setup.pretrain, history=[])
     _explore(run.env, run.vae, run.sac, run.buffer, config.warmup_steps, run.goal_rng)
@@ -338,7 +363,7 @@ def _resumed(config: TrainConfig, schedule: tuple[tuple[int, str], ...], state: 
         vae_trainer = VAETrainer(ConvVAE(config.latent_dim, config.vae_bf16, config.vae_fast).to(config.device),
                                  config.beta, config.vae_lr, config.elbo_convention)
         vae_trainer.load_state_dict(state.vae)
-        sac = _new_sac(config, action_dim)
+        sac = new_sac(config, action_dim)
         sac.load_state_dict(state.sac)
         buffer = _new_buffer(config, action_dim, np.random.default_rng())
         buffer.load_state_dict(state.buffer)
@@ -362,8 +387,8 @@ def _resumed(config: TrainConfig, schedule: tuple[tuple[int, str], ...], state: 
 
 def epochs_of(state: TrainerState) -> list[EpochStats]:
     """The epochs a state holds, as the run that saved it saw them."""
-    return [EpochStats(**{**row, "positions": row["positions"].numpy(), "goal_positions": row["goal_positions"].numpy()})
-            for row in state.history]
+    return [EpochStats(**{**_UNRECORDED, **row, "positions": row["positions"].numpy(),
+                          "goal_positions": row["goal_positions"].numpy()}) for row in state.history]
 
 
 def _generator_state(generator: np.random.Generator) -> str:
@@ -439,7 +464,9 @@ def _update_policy(sac: SAC, buffer: LatentReplayBuffer, counts: EpochCounts, co
 
 
 @dataclass(frozen=True)
-class _Evaluation:
+class Evaluation:
+    """Each evaluation episode's measures at its final step, its positions, and what was recorded of it."""
+
     image_distance: np.ndarray
     latent_distance: np.ndarray
     goal_distance: np.ndarray
@@ -448,27 +475,33 @@ class _Evaluation:
     success: np.ndarray
     positions: np.ndarray
     goal_positions: np.ndarray
+    rollouts: Rollouts | None
+    """the frames of the first `record` episodes and every episode's final images; None where none was recorded"""
 
     def summary(self) -> dict:
         return {name: float(getattr(self, name).mean()) for name in
                 ("image_distance", "latent_distance", "goal_distance", "hand_distance", "puck_distance", "success")}
 
 
-def _evaluate(env: gym.Env, vae: ConvVAE, sac: SAC, episodes: int, path_length: int) -> _Evaluation:
+def evaluate(env: gym.Env, vae: ConvVAE, sac: SAC, episodes: int, path_length: int, record: int = 0) -> Evaluation:
     """Deterministic policy towards env-sampled goals; metrics at each episode's final step. An episode
-    the env terminates early keeps its final position for the remaining steps of `positions`."""
+    the env terminates early keeps its final position (and frame) for the remaining steps. `record` > 0: the
+    first `record` episodes' frames, with the VAE's reconstructions, and every episode's final images; recording
+    draws from no random stream, so it changes no number of the run."""
     vae.eval()
-    metrics: dict[str, list] = {name: [] for name in _Evaluation.__dataclass_fields__}
-    for _ in range(episodes):
+    metrics: dict[str, list] = {name: [] for name in Evaluation.__dataclass_fields__ if name != "rollouts"}
+    frames, finals = [], []
+    for episode in range(episodes):
         obs, info = env.reset()
         goal_image = info["goal_image"]
         z_g = _encode(vae, goal_image)[None]
-        positions = [info["position"]]
+        positions, observations = [info["position"]], [obs]
         terminated = truncated = False
         while not (terminated or truncated):
             z_s = _encode(vae, obs)[None]
             obs, _, terminated, truncated, info = env.step(sac.act(z_s, z_g, deterministic=True)[0].cpu().numpy())
             positions.append(info["position"])
+            observations.append(obs)
         metrics["image_distance"].append(image_distance(obs, goal_image))
         metrics["latent_distance"].append(np.linalg.norm(vae.encode_mean(obs[None])[0] - z_g[0].cpu().numpy()))
         metrics["goal_distance"].append(info["goal_distance"])
@@ -478,12 +511,13 @@ def _evaluate(env: gym.Env, vae: ConvVAE, sac: SAC, episodes: int, path_length: 
         positions += [positions[-1]] * (path_length + 1 - len(positions))
         metrics["positions"].append(np.stack(positions))
         metrics["goal_positions"].append(np.asarray(info["goal_position"]))
-    return _Evaluation(**{name: np.asarray(values) for name, values in metrics.items()})
-
-
-def image_distance(image: np.ndarray, goal_image: np.ndarray) -> float:
-    """||x - x_g||_2 over the 6912 values of two uint8 images, each value scaled to [0, 1]."""
-    return float(np.linalg.norm((image.astype(np.float32) - goal_image.astype(np.float32)) / 255.0))
+        if episode < record:
+            seen = np.stack(observations + [obs] * (path_length + 1 - len(observations)))
+            frames.append(np.stack([seen, np.broadcast_to(goal_image, seen.shape), vae.reconstruct(seen)], axis=1))
+        if record:
+            finals.append(np.stack([obs, goal_image]))
+    rollouts = Rollouts(np.stack(frames), np.stack(finals)) if record else None
+    return Evaluation(**{name: np.asarray(values) for name, values in metrics.items()}, rollouts=rollouts)
 
 
 def _finetune_vae(trainer: VAETrainer, buffer: LatentReplayBuffer, config: TrainConfig, epoch: int) -> ElboTerms:

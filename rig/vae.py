@@ -213,6 +213,12 @@ class ConvVAE(nn.Module):
             out[start:start + batch_size] = self.encode(to_tensor(frames[start:start + batch_size], self.device))[0]
         return out.cpu().numpy() if isinstance(frames, np.ndarray) else out
 
+    @torch.inference_mode()
+    def reconstruct(self, frames: np.ndarray) -> np.ndarray:
+        """decode(mu(x)) of uint8 HWC frames, as uint8 HWC frames: what the VAE makes of what it sees."""
+        x_hat = self.decode(self.encode(to_tensor(frames, self.device))[0])
+        return x_hat.mul(255.0).round().to(torch.uint8).permute(0, 2, 3, 1).cpu().numpy()
+
 
 def elbo_terms(x: torch.Tensor, x_hat: torch.Tensor, mu: torch.Tensor,
                logvar: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

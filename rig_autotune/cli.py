@@ -437,6 +437,79 @@ def _dashboard(args) -> None:
         sys.exit(130)
 
 
+def _add_enjoy(subparsers) -> None:
+    p = subparsers.add_parser(
+        "enjoy", help="replay a finished run's or a study trial's policy: its distances and a video",
+        description="Load the final networks of a run folder that `train` finished (RUN/weights.pt) or of a study's "
+                    "trial (default: its best, whose weights the study keeps), roll out EPISODES episodes of its "
+                    "deterministic policy towards env-sampled goals on its env (or --env: transfer), print each "
+                    "one's distances and write them as a video: observation, goal image and VAE reconstruction side "
+                    "by side, the episodes one after another.")
+    p.add_argument("source", nargs="?", type=Path, metavar="RUN", help="a run folder (or give --study)")
+    p.add_argument("--study", help="instead of RUN: the study, in --db or --storage, whose trial to replay")
+    p.add_argument("--trial", type=int, help="the trial's number (default: the study's best)")
+    p.add_argument("--env", help="the env to roll out in, with the run's actions (default: the run's own, a "
+                                 "curriculum's last stage)")
+    p.add_argument("--episodes", type=positive, default=5, help="episodes (default 5)")
+    p.add_argument("--seed", type=int, default=0, help="seeds the env's starts and goals (default 0)")
+    p.add_argument("--out", type=Path, help="the video, an animated WebP (default: enjoy-NAME-ENV.webp in the "
+                                            "current folder, NAME the run folder's or STUDY-trial-N)")
+    _add_storage_args(p, "none")
+    p.set_defaults(run=_enjoy)
+
+
+def _enjoy(args) -> None:
+    from rig.envs import env_schedule, file_stem
+
+    try:
+        if (args.source is None) == (args.study is None):
+            raise ValueError("give a run folder (RUN) or --study, one of them")
+        if args.trial is not None and (args.study is None or args.trial < 0):
+            raise ValueError("--trial N (N >= 0) names a trial of --study")
+        if args.seed < 0:
+            raise ValueError(f"--seed must be >= 0, got {args.seed}")
+        if args.env is not None and len(env_schedule(args.env)) > 1:
+            raise ValueError(f"--env {args.env} is a curriculum; give one of its envs")
+        if args.out is not None and not args.out.parent.is_dir():
+            raise ValueError(f"--out {str(args.out)!r}: folder {str(args.out.parent)!r} does not exist")
+    except ValueError as error:
+        fail(str(error))
+    from rig.checkpoint import load_weights
+    from rig.replay import replay, run_env
+    from rig.run_dir import WEIGHTS
+
+    try:
+        if args.source is not None:
+            path, name = args.source / WEIGHTS, args.source.resolve().name
+            if not path.exists():
+                raise ValueError(f"{str(args.source)!r} holds no {WEIGHTS}: not a run folder, or its run has not "
+                                 "finished (`train --resume` finishes it)")
+        else:
+            from harness.storage import kept_weights, resolve
+
+            target = resolve(None, args.db, args.storage, args.artifacts, must_exist=True)
+            number, path = kept_weights(target, args.study, args.trial)
+            name = f"{args.study}-trial-{number}"
+        weights = load_weights(path)
+        env = args.env or run_env(weights)
+        out = args.out or Path(f"enjoy-{name}-{file_stem(env)}.webp")
+        evaluation = replay(weights, env, args.episodes, args.seed)
+    except ValueError as error:
+        fail(str(error))
+    print(f"{path}: {weights.epochs_done} epochs of {weights.config['env']}; {args.episodes} episodes on {env}, "
+          f"seed {args.seed}")
+    for episode in range(args.episodes):
+        print(f"episode {episode}: image distance {evaluation.image_distance[episode]:.4g}, goal distance "
+              f"{evaluation.goal_distance[episode]:.4g}, {'success' if evaluation.success[episode] else 'no success'}")
+    print(f"mean: image distance {evaluation.image_distance.mean():.4g}, goal distance "
+          f"{evaluation.goal_distance.mean():.4g}, success {evaluation.success.mean():.0%}")
+    try:
+        out.write_bytes(evaluation.rollouts.video())
+    except OSError as error:
+        fail(f"cannot write --out {str(out)!r}: {error.strerror or error}")
+    print(f"wrote {out}", file=sys.stderr)
+
+
 def _add_calibrate(subparsers) -> None:
     p = subparsers.add_parser(
         "calibrate", help="L after pretraining and the counts that xi values give, before a long run",
@@ -514,7 +587,7 @@ def _report(args) -> None:
     runpy.run_module("reports", run_name="__main__")
 
 
-SUBCOMMANDS = (_add_train, _add_calibrate, _add_study, _add_worker, _add_confirm, _add_pbt, _add_dashboard,
+SUBCOMMANDS = (_add_train, _add_enjoy, _add_calibrate, _add_study, _add_worker, _add_confirm, _add_pbt, _add_dashboard,
                _add_report)
 """each adds one subcommand, in the order `--help` lists them"""
 
