@@ -18,6 +18,7 @@ from PIL import Image
 
 FPS = 10
 """frames per second of a video: a 50-step episode plays in 5 s"""
+FRAME_MS = 1000 // FPS
 QUALITY = 70
 """WebP's lossy quality: the point and the arm stay sharp at 48 px"""
 GAP = 2
@@ -56,7 +57,7 @@ class Rollouts:
         """The frames as an animated WebP, looping, the episodes one after another."""
         frames = [Image.fromarray(_side_by_side(step)) for episode in self.frames for step in episode]
         out = io.BytesIO()
-        frames[0].save(out, format="WEBP", save_all=True, append_images=frames[1:], duration=1000 // FPS, loop=0,
+        frames[0].save(out, format="WEBP", save_all=True, append_images=frames[1:], duration=FRAME_MS, loop=0,
                        quality=QUALITY)
         return out.getvalue()
 
@@ -96,6 +97,12 @@ def read_image(data: bytes) -> np.ndarray:
 
 
 def frame_count(data: bytes) -> int:
-    """The frames a video decodes to."""
+    """The frames a video plays at FPS: WebP's encoder stores a run of identical frames (a point at rest) as one
+    frame that lasts as long as they do."""
     with Image.open(io.BytesIO(data)) as image:
-        return getattr(image, "n_frames", 1)
+        duration = 0
+        for index in range(getattr(image, "n_frames", 1)):
+            image.seek(index)
+            image.load()  # which reads the frame's duration
+            duration += image.info["duration"]
+    return round(duration / FRAME_MS)

@@ -1,6 +1,7 @@
 """What the harness tests share: the command line as a process, the storage as the tests read it,
-and waiting for a study's trials to reach a point."""
+and waiting for a study's trials to reach a point; and a run folder's rows."""
 
+import csv
 import os
 import subprocess
 import sys
@@ -14,6 +15,15 @@ from optuna.trial import TrialState
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMAND = [sys.executable, "-m", "rig_autotune"]
+TIMING = {"explore_s", "update_s", "eval_s", "vae_s", "wall_s", "explore_cpu_s", "update_cpu_s", "eval_cpu_s",
+          "vae_cpu_s", "cpu_s"}
+"""the epoch quantities in which two runs of one seed differ"""
+
+
+def read_rows(path):
+    """The rows of a run folder's epochs.csv."""
+    with open(path) as f:
+        return list(csv.DictReader(f))
 
 
 def cli(*args, timeout=400):

@@ -1,6 +1,6 @@
 """Checkpoints (issue 12): a run stopped after any epoch and resumed from its checkpoint gives the
 epochs an uninterrupted run with the same seed gives. "The same" means equal in every column of
-epochs.csv except the timing columns (explore_s, update_s, eval_s, vae_s, wall_s), which differ
+epochs.csv except the timing columns (wall and CPU seconds, studyrun.TIMING), which differ
 between any two runs, and equal evaluation positions."""
 
 import pickle
@@ -13,8 +13,7 @@ from rig import checkpoint as checkpoint_module
 from rig.checkpoint import FORMAT, CheckpointError, load
 from rig.config import make_config
 from rig.trainer import train
-
-TIMING = {"explore_s", "update_s", "eval_s", "vae_s", "wall_s"}
+from studyrun import TIMING
 
 
 class _Crash(Exception):

@@ -90,7 +90,7 @@ def problems(page: Path, text: str) -> list[str]:
 def test_the_makefile_and_the_cli_are_read_right():
     assert {"venv", "test", "study", "worker", "confirm", "dashboard", "report", "reproduce", "pbt"} <= make_targets()
     assert not {".PHONY", "PROFILE", "WHERE", "$(VENV)/.installed"} & make_targets()
-    assert subcommands() == {"train", "calibrate", "study", "worker", "confirm", "pbt", "dashboard", "report"}
+    assert subcommands() == {"train", "enjoy", "calibrate", "study", "worker", "confirm", "pbt", "dashboard", "report"}
 
 
 def test_the_check_finds_a_misnamed_target_or_subcommand_and_a_broken_link():

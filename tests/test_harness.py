@@ -17,6 +17,7 @@ import optuna
 import pytest
 from optuna.artifacts import FileSystemArtifactStore, download_artifact
 from optuna.trial import TrialState
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from harness import objective as objective_module
 from harness import worker
@@ -31,6 +32,8 @@ from rig import precision
 from rig.checkpoint import load_weights
 from rig.config import TrainConfig, make_config
 from rig.device import cpu_name
+from rig.tensorboard_log import TAGS, VIDEO_TAG
+from rig.video import frame_count, strip_name, video_name
 from rig_autotune.cli import main as cli_main
 from rig.trainer import NonFiniteLossError
 from studies import load
@@ -104,8 +107,13 @@ def test_every_trial_records_its_epochs_costs_and_trajectories(smoke):
             assert cost["peak_buffer_bytes"] == max(series["buffer_bytes"])
             assert cost["mean_buffer_bytes"] == pytest.approx(np.mean(series["buffer_bytes"]))
             assert cost["wall_s"] >= sum(series["wall_s"]) and cost["cpu_s"] > 0
-            [meta] = optuna.artifacts.get_all_artifact_meta(t, storage=study._storage)
-            assert meta.filename == "trajectories.npz" and meta.artifact_id == attrs["trajectories_artifact"]
+            metas = {m.filename: m for m in optuna.artifacts.get_all_artifact_meta(t, storage=study._storage)}
+            last = SMOKE.epochs - 1  # the one video epoch by default
+            assert sorted(metas) == sorted(["trajectories.npz", video_name(last), strip_name(last)])
+            assert attrs["video_artifacts"] == {str(last): metas[video_name(last)].artifact_id}
+            assert attrs["goal_strip_artifacts"] == {str(last): metas[strip_name(last)].artifact_id}
+            meta = metas["trajectories.npz"]
+            assert meta.artifact_id == attrs["trajectories_artifact"]
             path = Path(smoke["db"]).parent / f"{name}-{t.number}.npz"
             download_artifact(artifact_store=store, artifact_id=meta.artifact_id, file_path=str(path))
             with np.load(path) as trajectories:
@@ -138,8 +146,9 @@ def test_rerunning_the_same_command_adds_and_changes_nothing(smoke):
     assert [snapshot(study_of(smoke["url"], name)) for name in NAMES] == before
 
 
-def served(db, names) -> dict[str, dict]:
-    """What optuna-dashboard, started by `rig-autotune dashboard` on `db`, serves of each study: its detail JSON."""
+def served(db, names) -> tuple[dict[str, dict], dict[tuple[str, int], tuple[str, bytes]]]:
+    """What optuna-dashboard, started by `rig-autotune dashboard` on `db`, serves of each study: its detail JSON, and
+    by (study, trial number) each trial's video artifact that the detail lists, as its content type and bytes."""
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
@@ -156,21 +165,81 @@ def served(db, names) -> dict[str, dict]:
                 time.sleep(0.5)
         assert summaries is not None, "optuna-dashboard did not answer"
         ids = {s["study_name"]: s["study_id"] for s in summaries}
-        details = {}
+        details, videos = {}, {}
         for name in names:
             with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/studies/{ids[name]}?after=0", timeout=30) as r:
                 details[name] = json.load(r)
-        return details
+            for trial in details[name]["trials"]:
+                for artifact in trial["artifacts"]:
+                    if artifact["filename"].startswith("video-"):
+                        url = f"http://127.0.0.1:{port}/artifacts/{ids[name]}/{trial['trial_id']}/{artifact['artifact_id']}"
+                        with urllib.request.urlopen(url, timeout=30) as r:
+                            videos[name, trial["number"]] = (r.headers["Content-Type"], r.read())
+        return details, videos
     finally:
         server.terminate()
         server.wait(30)
 
 
-def test_optuna_dashboard_serves_the_studies(smoke):
-    for name, detail in served(smoke["db"], NAMES).items():
+def test_optuna_dashboard_serves_the_studies_and_each_trials_video(smoke):
+    details, videos = served(smoke["db"], NAMES)
+    for name, detail in details.items():
         stored = study_of(smoke["url"], name).get_trials()
         assert [(t["number"], t["state"], t["values"]) for t in detail["trials"]] == \
                [(t.number, "Complete", t.values) for t in stored]
+        for t in stored:  # the video it lists, fetched through its API: one episode of the last epoch
+            content_type, video = videos[name, t.number]
+            assert content_type == "image/webp" and frame_count(video) == SMOKE.max_path_length + 1
+
+
+def test_tensorboard_shows_every_trial_by_study_and_number(smoke):
+    """The event files of each trial, read back by TensorBoard's own reader, hold its series under every tag; a
+    `tensorboard --logdir` on their folder serves every trial's scalars."""
+    folder = Path(f"{smoke['db']}-artifacts") / "tensorboard"
+    runs = {f"{name}/trial-{t.number}": t for name in NAMES for t in study_of(smoke["url"], name).get_trials()}
+    for run, t in runs.items():
+        board = EventAccumulator(str(folder / run), size_guidance={"scalars": 0, "images": 0})
+        board.Reload()
+        series = t.user_attrs["series"]
+        for field, tag in TAGS.items():
+            scalars = board.Scalars(tag)
+            assert [s.step for s in scalars] == series["epoch"]
+            np.testing.assert_allclose([s.value for s in scalars], series[field], rtol=1e-6)
+        assert [image.step for image in board.Images(VIDEO_TAG)] == [SMOKE.epochs - 1]
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    server = subprocess.Popen([str(Path(sys.executable).parent / "tensorboard"), "--logdir", str(folder), "--host",
+                               "127.0.0.1", "--port", str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        tags = {}
+        for _ in range(120):  # it reads the folder after it starts answering
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/data/plugin/scalars/tags", timeout=5) as r:
+                    tags = json.load(r)
+            except OSError:
+                pass
+            if set(tags) == set(runs) and all(len(t) == len(TAGS) for t in tags.values()):
+                break
+            time.sleep(0.5)
+        assert set(tags) == set(runs) and all(set(t) == set(TAGS.values()) for t in tags.values())
+    finally:
+        server.terminate()
+        server.wait(30)
+
+
+def test_enjoy_replays_a_studys_best_trial_and_refuses_a_trial_without_weights(smoke, tmp_path, capsys):
+    study = study_of(smoke["url"], NAMES[1])
+    cli_main(["enjoy", "--study", NAMES[1], "--db", str(smoke["db"]), "--episodes", "2", "--out",
+              str(tmp_path / "best.webp")])
+    assert f"trial-{study.best_trial.number}.pt: {SMOKE.epochs} epochs of nowall" in capsys.readouterr().out
+    assert frame_count((tmp_path / "best.webp").read_bytes()) == 2 * (SMOKE.max_path_length + 1)
+    other = next(t.number for t in study.get_trials() if t.number != study.best_trial.number)
+    with pytest.raises(SystemExit) as stop:
+        cli_main(["enjoy", "--study", NAMES[1], "--db", str(smoke["db"]), "--trial", str(other)])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and len(err.strip().splitlines()) == 1
+    assert f"trial {other} of {NAMES[1]} kept no weights" in err and "--keep-weights all" in err
 
 
 def test_confirm_runs_the_best_values_and_the_baselines_per_seed(smoke):
@@ -315,7 +384,7 @@ def test_a_multi_objective_study_minimises_distance_and_cost_in_studies_of_its_o
     assert "a multi-objective study has a Pareto front" in refused.stderr
     assert [snapshot(study_of(url, name)) for name in MO_NAMES] == before
     # optuna-dashboard sees two minimised objectives, their names and the front
-    for name, detail in served(db, MO_NAMES).items():
+    for name, detail in served(db, MO_NAMES)[0].items():
         assert detail["directions"] == ["minimize", "minimize"]
         assert detail["objective_names"] == study_of(url, name).metric_names
         assert sorted(t["number"] for t in detail["best_trials"]) == \

@@ -25,8 +25,8 @@ from rig import checkpoint as checkpoints
 from rig.config import TrainConfig, make_config
 from rig.trainer import EpochStats, train
 from studies import load
-from studyrun import (ROOT, assert_each_interrupted_trial_requeued_once, children, cli, running_trials, sqlite_url,
-                      start, storage_env, study_of, wait_until_gone, worker_pid)
+from studyrun import (ROOT, TIMING, assert_each_interrupted_trial_requeued_once, children, cli, running_trials,
+                      sqlite_url, start, storage_env, study_of, wait_until_gone, worker_pid)
 
 SMOKE = make_config("smoke")
 NAME = "nowall-autotune-smoke"
@@ -272,7 +272,7 @@ def test_the_claim_lock_gives_up_with_one_line(tmp_path, monkeypatch):
 
 
 def untimed_series(series):
-    return {k: v for k, v in series.items() if k not in ("explore_s", "update_s", "eval_s", "vae_s", "wall_s")}
+    return {k: v for k, v in series.items() if k not in TIMING}
 
 
 def test_a_trial_whose_worker_is_killed_resumes_from_its_checkpoint(tmp_path):

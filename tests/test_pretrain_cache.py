@@ -4,11 +4,12 @@ from rig import trainer as trainer_module
 from rig.config import make_config
 from rig.pretrain_cache import PretrainCache, key
 from rig.trainer import train
+from studyrun import TIMING
 
 
 def _epochs(result):
     """Every non-timing column of every epoch, and the eval positions."""
-    return [(e.row() | {name: None for name in ("explore_s", "update_s", "eval_s", "vae_s", "wall_s")},
+    return [(e.row() | {name: None for name in TIMING},
              e.positions.tolist()) for e in result.epochs]
 
 

@@ -17,7 +17,7 @@ try:
 except SystemExit as stop:
     print("exit", stop.code, sorted(m for m in {heavy} if m in sys.modules))
 """
-SUBCOMMANDS = ("train", "calibrate", "study", "worker", "confirm", "pbt", "dashboard", "report")
+SUBCOMMANDS = ("train", "enjoy", "calibrate", "study", "worker", "confirm", "pbt", "dashboard", "report")
 
 
 def run(module: str, *args: str) -> tuple[str, str]:
@@ -44,6 +44,8 @@ def test_help_imports_none_of_torch_optuna_matplotlib(args):
     (["study", "--objectives", "distance,cost", "--pruner", "median"], "--pruner median: a multi-objective study"),
     (["confirm", "--seeds", "11"], "--seeds 11: the study definition of nowall defines 10 seeds"),
     (["pbt", "--population", "1"], "--population must be >= 2"),
+    (["enjoy"], "give a run folder (RUN) or --study, one of them"),
+    (["enjoy", "runs/a", "--env", "nav-curriculum"], "--env nav-curriculum is a curriculum"),
 ])
 def test_a_bad_argument_is_refused_before_torch_optuna_matplotlib(args, message):
     line, stderr = run("rig_autotune", *args)

@@ -1,4 +1,3 @@
-import csv
 import json
 import subprocess
 import sys
@@ -14,14 +13,13 @@ from rig.buffer import LatentReplayBuffer
 from rig.checkpoint import FORMAT, CheckpointError, load_weights
 from rig.config import make_config
 from rig.envs import make_env
+from rig.conventions import image_distance
 from rig.run_dir import RunWriter
 from rig.sac import SAC
-from rig.trainer import NonFiniteLossError, image_distance, train
+from rig.trainer import NonFiniteLossError, train
 from rig.vae import ConvVAE, VAETrainer
 from rig_autotune import cli
-from studyrun import tree
-
-TIMING = {"explore_s", "update_s", "eval_s", "vae_s", "wall_s"}
+from studyrun import TIMING, read_rows, tree
 
 
 def run_cli(*args, cwd=None):
@@ -32,11 +30,6 @@ def train_here(*args):
     """`rig-autotune train` in this process: where a test is about the run, not the process, it saves the ~6 CPU-s
     of a new process's torch and its first optimizer (which imports torch._dynamo)."""
     cli.main(["train", *args])
-
-
-def read_rows(path):
-    with open(path) as f:
-        return list(csv.DictReader(f))
 
 
 def test_same_seed_same_epochs_csv(tmp_path):
@@ -74,13 +67,15 @@ def test_run_folder_contents(tmp_path, capsys):
 
 def test_a_finished_run_keeps_its_networks_and_no_checkpoint(tmp_path):
     train_here("--profile", "smoke", "--out", str(tmp_path), "--quiet")
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["config.json", "epochs.csv", "trajectories.npz", "weights.pt"]
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert [n for n in names if not n.startswith("events.out.tfevents.")] == \
+           ["config.json", "epochs.csv", "goals-epoch-2.png", "trajectories.npz", "video-epoch-2.webp", "weights.pt"]
     weights = load_weights(tmp_path / "weights.pt")
     assert json.loads(json.dumps(weights.config)) == json.loads((tmp_path / "config.json").read_text())
     assert weights.epochs_done == 3
     vae = ConvVAE(weights.config["latent_dim"])
     vae.load_state_dict(weights.vae)  # the networks load into the modules the run trained
-    sac = trainer_module._new_sac(make_config("smoke"), action_dim=2)
+    sac = trainer_module.new_sac(make_config("smoke"), action_dim=2)
     for name in ("policy", "q", "q_target"):
         getattr(sac, name).load_state_dict(getattr(weights, name))
     torch.save({"format": 1, "config": {}}, tmp_path / "other.pt")

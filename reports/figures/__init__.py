@@ -8,13 +8,13 @@ from typing import Callable
 
 from harness.records import Catalog
 from reports.figures import (comparison, counts, coverage, curriculum, elbo_classes, elbo_regime, elbo_robot,
-                             optuna_plots, pareto, regime, schedules, selected, totals)
+                             goal_strips, optuna_plots, pareto, regime, schedules, selected, totals)
 from reports.markdown import Section
 
 FIGURES: tuple[Callable[[Catalog, str, Path], list[Section]], ...] = (
     regime.section, elbo_regime.section, elbo_classes.section, elbo_robot.section, comparison.section,
     counts.section, totals.section, selected.section, coverage.section, curriculum.section, optuna_plots.section,
-    pareto.section, schedules.section,
+    pareto.section, schedules.section, goal_strips.section,
 )
 """the sections after the claims, in REPORT.md's order: the regime the claims' verdicts depend on, then the paper's
 order (E1, E2, E3, E4), then Optuna's plots and what goes beyond the paper"""
