@@ -31,9 +31,11 @@ def _add_train(subparsers) -> None:
     p = subparsers.add_parser(
         "train", help="train one RIG-SAC run and write its folder",
         description="Train RIG-SAC once. Writes OUT/config.json, OUT/epochs.csv (a row per epoch), "
-                    "OUT/trajectories.npz (evaluation positions per epoch, episode and step), OUT/checkpoint.pt (the "
-                    "whole state after the last epoch, until the run ends) and at the end OUT/weights.pt (policy, "
-                    "Q-networks and VAE). A folder that holds a run is refused unless --resume or --overwrite.")
+                    "OUT/trajectories.npz (evaluation positions per epoch, episode and step), TensorBoard's event "
+                    "files (`tensorboard --logdir OUT`), at each video epoch OUT/video-epoch-N.webp and "
+                    "OUT/goals-epoch-N.png, OUT/checkpoint.pt (the whole state after the last epoch, until the run "
+                    "ends) and at the end OUT/weights.pt (policy, Q-networks and VAE). A folder that holds a run is "
+                    "refused unless --resume or --overwrite.")
     _add_env_arg(p)
     p.add_argument("--mode", choices=("autotune", "fixed"), default="autotune", help=field_help(TrainConfig, "mode"))
     p.add_argument("--xi", type=float, help=field_help(TrainConfig, "xi"))
@@ -48,6 +50,9 @@ def _add_train(subparsers) -> None:
                         f"device computes it natively (AMX or AVX-512 BF16 CPUs, GPUs), float32 with a note elsewhere")
     _add_elbo_args(p)
     _add_device_arg(p)
+    p.add_argument("--video-epochs", type=int, nargs="*", metavar="EPOCH",
+                   help=f"{field_doc(TrainConfig, 'video_epochs')} (default: -1; none given: no video)")
+    p.add_argument("--video-episodes", type=positive, help=field_help(TrainConfig, "video_episodes", 1))
     p.add_argument("--out", type=Path, help="run folder (default: runs/ENV-MODE-PROFILE-sSEED)")
     p.add_argument("--resume", action="store_true",
                    help="continue the stopped run in OUT from its checkpoint, as if it had not stopped (give the "
@@ -84,7 +89,8 @@ def _train(args) -> None:
     if args.mode == "fixed" and args.xi is not None:
         fail("--xi applies to --mode autotune")
     values = dict(env=args.env, mode=args.mode, xi=args.xi, seed=args.seed, epochs=args.epochs, threads=args.threads,
-                  elbo_convention=args.elbo_convention, beta=args.beta, **fixed_counts)
+                  elbo_convention=args.elbo_convention, beta=args.beta, video_episodes=args.video_episodes,
+                  video_epochs=None if args.video_epochs is None else tuple(args.video_epochs), **fixed_counts)
     try:
         env_schedule(args.env)
         make_config(args.profile, **values)  # checked before torch loads

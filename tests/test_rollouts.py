@@ -98,6 +98,16 @@ def test_tensorboard_reads_back_every_scalar_video_and_strip_of_the_run(recorded
     assert [s.step for s in events(out).Scalars(TAGS["image_distance"])] == [0, 1]
 
 
+def test_train_records_the_epochs_it_is_told_or_none(tmp_path):
+    cli.main(["train", "--profile", "smoke", "--epochs", "2", "--video-epochs", "--out", str(tmp_path), "--quiet"])
+    assert not list(tmp_path.glob("*.webp")) and not list(tmp_path.glob("*.png"))
+    assert list(tmp_path.glob("events.out.tfevents.*"))  # the scalars are always written
+    cli.main(["train", "--profile", "smoke", "--epochs", "2", "--video-epochs", "0", "--video-episodes", "2",
+              "--out", str(tmp_path), "--quiet", "--overwrite"])
+    assert [p.name for p in tmp_path.glob("*.webp")] == [video_name(0)]
+    assert frame_count((tmp_path / video_name(0)).read_bytes()) == 2 * STEPS
+
+
 def test_enjoy_replays_a_finished_run_on_its_env_and_another(recorded, tmp_path, monkeypatch, capsys):
     out, epochs = recorded
     monkeypatch.chdir(tmp_path)

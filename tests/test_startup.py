@@ -44,6 +44,7 @@ def test_help_imports_none_of_torch_optuna_matplotlib(args):
     (["study", "--objectives", "distance,cost", "--pruner", "median"], "--pruner median: a multi-objective study"),
     (["confirm", "--seeds", "11"], "--seeds 11: the study definition of nowall defines 10 seeds"),
     (["pbt", "--population", "1"], "--population must be >= 2"),
+    (["train", "--profile", "smoke", "--video-epochs", "0", "3"], "video_epochs must be epochs of the run, -3 to 2"),
     (["enjoy"], "give a run folder (RUN) or --study, one of them"),
     (["enjoy", "runs/a", "--env", "nav-curriculum"], "--env nav-curriculum is a curriculum"),
 ])

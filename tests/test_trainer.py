@@ -234,7 +234,7 @@ def test_evaluation_goals_are_the_envs_goal_images():
     vae, sac = ConvVAE(4), SAC(4, 2, (8,), policy_lr=0, q_lr=0, alpha_lr=0, gamma=0.99, tau=0.01)
     act = sac.act
     sac.act = lambda z_s, z_g, deterministic=False: (goals.append(z_g.clone()), act(z_s, z_g, deterministic))[1]
-    trainer_module._evaluate(env, vae, sac, episodes=3, path_length=50)
+    trainer_module.evaluate(env, vae, sac, episodes=3, path_length=50)
     assert len(given) == 3 and len(goals) == 150
     for episode, goal_image in enumerate(given):  # every step of an episode aims at its goal image's latent
         expected = torch.from_numpy(vae.encode_mean(goal_image[None]))
@@ -267,7 +267,7 @@ def test_an_env_that_terminates_ends_its_episodes_there_and_is_not_bootstrapped_
     # three episodes end at their 10th step (terminal), the fourth is cut after 5 steps (not terminal)
     assert len(buffer) == 35 and len(buffer.frames) == 35 + 4
     np.testing.assert_array_equal(np.flatnonzero(buffer.terminal.view()), [9, 19, 29])
-    evaluation = trainer_module._evaluate(env, vae, sac, episodes=2, path_length=50)
+    evaluation = trainer_module.evaluate(env, vae, sac, episodes=2, path_length=50)
     assert evaluation.positions.shape == (2, 51, 2)
     assert np.all(evaluation.positions[:, 10:] == evaluation.positions[:, 10:11])  # stopped at step 10
     result = train(make_config("smoke", env="test/EndsAfter10-v0", epochs=2))
