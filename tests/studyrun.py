@@ -1,24 +1,35 @@
 """What the harness tests share: the command line as a process, the storage as the tests read it,
-and waiting for a study's trials to reach a point."""
+and waiting for a study's trials to reach a point; and a run folder's rows."""
 
+import csv
 import os
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import optuna
 import sqlalchemy
 from optuna.distributions import FloatDistribution, IntDistribution
 from optuna.trial import TrialState
 
-from harness.definition import TPE_METHODS
+from harness.definition import PAPER_COUNTS, TPE_METHODS, sensitivity_methods
 from harness.plan import PLAN_ATTR, StudyPlan, study_name
 from studies import load
 
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMAND = [sys.executable, "-m", "rig_autotune"]
+TIMING = {"explore_s", "update_s", "eval_s", "vae_s", "wall_s", "explore_cpu_s", "update_cpu_s", "eval_cpu_s",
+          "vae_cpu_s", "cpu_s"}
+"""the epoch quantities in which two runs of one seed differ"""
+
+
+def read_rows(path):
+    """The rows of a run folder's epochs.csv."""
+    with open(path) as f:
+        return list(csv.DictReader(f))
 
 
 def cli(*args, timeout=400):
@@ -52,6 +63,25 @@ def add_tpe_study(url, env, mode, profile, trials, budget=None) -> optuna.Study:
             value=value, params=params, distributions={name: distributions[name] for name in params},
             user_attrs={"method": TPE_METHODS[mode], "mode": mode, "seed": plan.seed + k}))
     return study
+
+
+def add_sensitivity_study(url, env, profile, effect, seeds) -> None:
+    """E5 of `env` as `rig-autotune sensitivity` plans it, finished: the paper's counts scoring 9 to 11 over `seeds`,
+    and each limited baseline `effect` worse at every seed (± 0.05), without the series and costs of a real run."""
+    methods = sensitivity_methods(load(env))
+    study = optuna.create_study(study_name=study_name(env, "sensitivity", profile), storage=url)
+    study.set_user_attr(PLAN_ATTR, StudyPlan.create(load(env), "sensitivity", None, profile,
+                                                    len(seeds) * len(methods), 30).to_attr())
+    reference = np.linspace(9.0, 11.0, len(seeds))
+    wobble = 0.05 * np.resize([1.0, -1.0], len(seeds))
+    for method in methods:
+        values = reference if method.name == PAPER_COUNTS else reference + effect + wobble
+        counts = {"N_e": method.counts.n_e, "N_b": method.counts.n_b, "N_theta": method.counts.n_theta}
+        for value, seed in zip(values, seeds):
+            study.add_trial(optuna.trial.create_trial(
+                value=float(value), params=counts,
+                distributions={name: IntDistribution(1, 10**6, log=True) for name in counts},
+                user_attrs={"method": method.name, "mode": "fixed", "seed": seed}))
 
 
 def assert_each_interrupted_trial_requeued_once(trials):

@@ -20,7 +20,7 @@ from reports.claims.section import claims_markdown
 from reports.figures.selected import XiEdge, gather_selected, selected_markdown
 from rig.envs import CURRICULA
 from studies import load
-from studyrun import add_tpe_study, cli, snapshot, sqlite_url, study_of
+from studyrun import add_sensitivity_study, add_tpe_study, cli, snapshot, sqlite_url, study_of
 
 PROFILE = "smoke"
 MINIMA = {"push": (0.5, 40.0), "multipush": (2.0, 5.0), "nowall": (1.0, 10.0), "multiwall": (1.0, 10.0)}
@@ -148,22 +148,25 @@ def test_claim_c7_names_the_common_xi_and_decides_each_env_by_c3s_rule(searched)
                                  "multipush 84.9% (ξ 0.796); nowall 0.0% (ξ 0.997); multiwall 0.0% (ξ 0.997)")
     assert "no common-xi confirmation runs beside the reference's in push, multipush, nowall, multiwall, " \
            "nav-curriculum, robot-curriculum" in claim.missing
-    # equivalent on push and nowall, 3 worse on multiwall, noise on multipush; nav-curriculum equivalent
+    # equivalent on push and nowall, whose E5 baselines are 3 worse (beyond the margin), 3 worse on multiwall,
+    # noise on multipush; nav-curriculum within the margin, but with no E5 study to hold it against
     xi = stored_common_xi([str(searched)], PROFILE)
     for env, offset, spread in (("push", 0.0, 0.05), ("nowall", 0.1, 0.05), ("multiwall", 3.0, 0.05),
                                 ("multipush", 0.0, 5.0)):
         _confirm_study(url, env, OPTUNA_BEST["autotune"], offset, spread, xi)
+        add_sensitivity_study(url, env, PROFILE, 3.0, SEEDS)
     _confirm_study(url, "nav-curriculum", GIVEN["autotune"], 0.0, 0.05, xi)
     table = gather_claims(open_catalog([str(searched)]), PROFILE)
     [claim] = [c for c in table.claims if c.id == "C7"]
     assert claim.verdict == PARTLY
     cases = {line.split(":")[0]: line for line in claim.evidence[2:]}
-    assert list(cases) == ["✓ push", "? multipush", "✓ nowall", "✗ multiwall", "✓ nav-curriculum"]
+    assert list(cases) == ["✓ push", "? multipush", "✓ nowall", "✗ multiwall", "? nav-curriculum"]
     assert cases["✓ push"].startswith("✓ push: common ξ 10.90 ± 0.60 (n=10), best ξ")  # it ran the rule's xi
     # C3's rule: within ± 10% of the reference's mean, though the t test too tells the 0.1 from 0
-    assert cases["✓ nowall"].endswith("best ξ 0.608 10.90 ± 0.61 (n=10); paired difference +0.10 (SE 0.02), n=10, "
-                                      "margin ± 1.09: TOST p < 0.001, t test p < 0.001")
-    assert "the paper's ξ 0.608" in cases["✓ nav-curriculum"]
+    assert cases["✓ nowall"].endswith(
+        "best ξ 0.608 10.90 ± 0.61 (n=10); paired difference +0.10 (SE 0.02), n=10, margin ± 1.09, equivalent from "
+        "± 0.13; E5's smallest effect limited-exploration +3.00, above the margin: TOST p < 0.001, t test p < 0.001")
+    assert "the paper's ξ 0.608" in cases["? nav-curriculum"] and "(not counted)" in cases["? nav-curriculum"]
     assert "robot-curriculum" in claim.missing and "nav-curriculum," not in claim.missing
     assert "multiwall: the common ξ worse by 3.00, more than the seeds' noise" in claim.reason
     row = claims_markdown(ClaimsTable(PROFILE, (claim,)))

@@ -30,6 +30,7 @@ from reports.figures.sensitivity import gather_sensitivity
 from rig.config import make_config
 from rig.envs import CURRICULA
 from studies import load
+from studyrun import add_sensitivity_study
 
 PROFILE = "quick"
 SEEDS = tuple(range(1000, 1010))
@@ -73,20 +74,6 @@ def _confirm_study(storage: str, env: str, budget: int, kind: str = "confirm") -
     study = optuna.create_study(study_name=study_name(env, kind, PROFILE), storage=storage)
     study.set_user_attr(PLAN_ATTR, StudyPlan.create(load(env), kind, None, PROFILE, budget, 30).to_attr())
     return study
-
-
-def _sensitivity(storage: str, env: str, effect: float) -> None:
-    """E5 of `env`, as `rig-autotune sensitivity` plans it: the paper's counts, and each limited baseline `effect`
-    worse on every seed (± 0.05)."""
-    methods = sensitivity_methods(load(env))
-    study = _confirm_study(storage, env, len(SEEDS) * len(methods), "sensitivity")
-    reference = np.linspace(9.0, 11.0, len(SEEDS))
-    for method in methods:
-        values = reference if method.name == PAPER_COUNTS else reference + effect + 0.05 * WOBBLE
-        counts = {"N_e": method.counts.n_e, "N_b": method.counts.n_b, "N_theta": method.counts.n_theta}
-        for i, seed in enumerate(SEEDS):
-            _harness_run(study, method.name, seed, values[i], [100] * EPOCHS, [300] * EPOCHS, [values[i]] * EPOCHS,
-                         params=counts)
 
 
 def _static_env(storage: str, env: str, scenario: str) -> None:
@@ -194,10 +181,10 @@ def _db(folder: Path, scenario: str, mixed: bool = False) -> Path:
     path = folder / f"{scenario}{'-mixed' if mixed else ''}.db"
     storage = f"sqlite:///{path}"
     _static_env(storage, "push", scenario)
-    _sensitivity(storage, "push", 3.0)
+    add_sensitivity_study(storage, "push", PROFILE, 3.0, SEEDS)
     if mixed:
         _static_env(storage, "nowall", "refuted")
-        _sensitivity(storage, "nowall", 3.0)
+        add_sensitivity_study(storage, "nowall", PROFILE, 3.0, SEEDS)
     _curriculum(storage, scenario)
     _elbo(storage, scenario)
     _regime(storage)
@@ -299,7 +286,7 @@ def _c3(folder: Path, effect: float | None) -> Claim:
     storage = f"sqlite:///{folder / f'c3-{effect}.db'}"
     _static_env(storage, "push", "holds")
     if effect is not None:
-        _sensitivity(storage, "push", effect)
+        add_sensitivity_study(storage, "push", PROFILE, effect, SEEDS)
     return {c.id: c for c in gather_claims(open_catalog([storage.removeprefix("sqlite:///")]), PROFILE).claims}["C3"]
 
 

@@ -26,14 +26,14 @@ def test_the_quick_plan_covers_every_experiment_in_order():
     assert all(s.db.parent == Path("results/quick") for s in steps)
     assert set(steps[-1].command[steps[-1].command.index("--db") + 1:]) >= {str(s.db) for s in steps[:-1]}
     searches = [str(Path("results/quick") / f"{env}.db") for env in ("nowall", "multiwall", "push", "multipush")]
-    for confirm in steps[6:12]:
+    for confirm in steps[10:16]:
         at = confirm.command.index("--common-xi-from")
         assert list(confirm.command[at + 1:at + 5]) == searches
 
 
 def test_a_plan_of_some_e2_envs_confirms_no_common_xi():
     steps = plan("quick", Path("results/quick"), 4, ("push",))
-    assert [s.trials for s in steps[2:-1]] == [80, 50, 20, 20]  # a later plan of all four adds the common xi's runs
+    assert [s.trials for s in steps[2:-1]] == [80, 40, 50, 20, 20]  # a later plan of all four adds the common xi's runs
     assert not any("--common-xi-from" in s.command for s in steps)
 
 
@@ -58,7 +58,7 @@ def test_a_small_plan_runs_every_step_and_a_rerun_runs_none(tmp_path):
     first = subprocess.run(args, capture_output=True, text=True, timeout=900)
     assert first.returncode == 0, first.stderr[-2000:]
     steps = plan("smoke", tmp_path, 2, ("nowall",), (), False, 1, 1)
-    assert [progress(s, "smoke").done for s in steps] == [1, 2, 5, 4, 0]
+    assert [progress(s, "smoke").done for s in steps] == [1, 2, 4, 5, 0]
     assert (tmp_path / "REPORT.md").exists() and any((tmp_path / "figures").glob("*.png"))
     again = subprocess.run(args, capture_output=True, text=True, timeout=900)
     assert again.returncode == 0, again.stderr[-2000:]
