@@ -93,7 +93,7 @@ elbo-diversity: venv system-deps
 # The paper's figures and tables at PROFILE from the study DBs: DB=... (several, space-separated), else
 # ENV's own DB when ENV= is on the command line (ENV.db, as `make study` wrote it), else every *.db here;
 # or STORAGE=url. Into OUT/figures/*.png|pdf and OUT/REPORT.md (default OUT: here, beside the DBs).
-# BEFORE='results/quick-v1/*.db' (patterns): an earlier reproduction's DBs, whose claims the report sets beside these,
+# BEFORE='results/quick-v2/*.db' (patterns): an earlier reproduction's DBs, whose claims the report sets beside these,
 # with what changed in the profile between them (`make reproduce` takes it too).
 DB  :=
 OUT :=

@@ -203,13 +203,14 @@ def _trial(cache: str, *flags: str) -> dict:
 
 def trial_lines() -> Iterator[str]:
     """CPU seconds of one quick trial (nowall, fixed mode at quick's reference counts) that pretrains its VAE and
-    of the same trial from the pretrained-VAE cache, with the faster VAE and with the earlier path; and, where the
-    CPU computes bfloat16 natively, with the VAE in bfloat16 (SAC's bfloat16 is slower at quick's sizes)."""
+    of the same trial from the pretrained-VAE cache, with the faster VAE and with the earlier path; the earlier
+    quick profile's trial (quick-v2), which the proportional quick's cost is held to; and, where the CPU computes
+    bfloat16 natively, with the VAE in bfloat16 (SAC's bfloat16 is slower at quick's sizes)."""
     from rig import precision
 
     with tempfile.TemporaryDirectory() as cache:
         runs = {"earlier": _trial(cache, "--earlier")}
-        yield (f"quick trial, earlier VAE path (nowall, fixed, N_e = N_theta = 300, N_b = 30,000): "
+        yield (f"quick trial, earlier VAE path (nowall, fixed, N_e = N_theta = 150, N_b = 15,000, 50 epochs): "
                f"{runs['earlier']['pretraining_cpu_s']:5.1f} CPU-s pretraining its VAE, "
                f"{runs['earlier']['cached_cpu_s']:5.1f} from the cache")
         runs["fast"] = _trial(cache)
@@ -220,6 +221,11 @@ def trial_lines() -> Iterator[str]:
                f"from the cache: {fast['cached_cpu_s'] / earlier['cached_cpu_s']:.2f}x the earlier (target <= 0.6x), "
                f"pretraining {fast['pretraining_cpu_s'] / earlier['pretraining_cpu_s']:.2f}x; epochs' wall: {phases}; "
                f"image distance over the last 3 epochs {fast['final_distance']:.2f} vs {earlier['final_distance']:.2f}")
+        v2 = _trial(cache, "--profile", "quick-v2")  # the same pretraining: the cache serves it
+        yield (f"quick-v2 trial (the earlier quick: N_e = N_theta = 300, N_b = 30,000, 15 epochs), faster VAE: "
+               f"{v2['cached_cpu_s']:5.1f} CPU-s from the cache; quick in proportion costs "
+               f"{fast['cached_cpu_s'] / v2['cached_cpu_s']:.2f}x as much (target <= 1.5x); image distance over the "
+               f"last 3 epochs {fast['final_distance']:.2f} vs {v2['final_distance']:.2f}")
         if not precision.native("cpu"):
             yield "quick trial in bfloat16: skipped, this CPU has no AMX or AVX-512 BF16 (it would only be slower)"
             return

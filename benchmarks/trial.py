@@ -1,8 +1,8 @@
-"""One quick trial's CPU seconds, in a process of its own (so that each path gets its own allocator): nowall in
-fixed mode at quick's reference counts, run twice with one pretrained-VAE cache, so that the first run pretrains
+"""One trial's CPU seconds, in a process of its own (so that each path gets its own allocator): nowall in fixed
+mode at the profile's reference counts, run twice with one pretrained-VAE cache, so that the first run pretrains
 its VAE and the second finds it there (the same run, bit for bit). Prints one JSON line.
 
-    python -m benchmarks.trial --cache DIR [--earlier] [--bf16]
+    python -m benchmarks.trial --cache DIR [--profile quick] [--earlier] [--bf16]
 
 --earlier: the path before the faster VAE (ConvVAE's earlier path, glibc's allocator as it comes); the parent
 sets RIG_AUTOTUNE_MALLOC=default for it."""
@@ -20,13 +20,14 @@ def main() -> None:
     parser.add_argument("--earlier", action="store_true", help="the VAE's earlier path")
     parser.add_argument("--bf16", action="store_true", help="the VAE in bfloat16")
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--profile", default="quick")
     args = parser.parse_args()
 
     from rig.config import make_config
     from rig.pretrain_cache import PretrainCache
     from rig.trainer import train
 
-    config = make_config("quick", mode="fixed", threads=args.threads, vae_fast=not args.earlier, vae_bf16=args.bf16)
+    config = make_config(args.profile, mode="fixed", threads=args.threads, vae_fast=not args.earlier, vae_bf16=args.bf16)
     cache, cpu, results = PretrainCache(args.cache), [], []
     for _ in range(2):
         start = time.process_time()

@@ -110,6 +110,7 @@ PROFILES: dict[str, E1Profile] = {
     "smoke": E1Profile(stage_epochs=1, seeds=(0,), train_per_class=10, test_per_class=10,
                        batch_size=32, robot_images=60, robot_epochs=3, robot_seeds=(0,)),
 }
+PROFILES["quick-v2"] = PROFILES["quick"]  # the trainer's earlier quick differs in its counts, which E1 has none of
 assert set(PROFILES) == set(TRAIN_PROFILES), "E1 has a profile for each of the trainer's, and no other"
 
 

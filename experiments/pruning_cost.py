@@ -6,7 +6,7 @@ trial's up to where it stopped; attempts that were interrupted record none, so t
 its wall time, and the DB's confirmation of its best value (`rig-autotune confirm`), mean +- std over the fresh
 seeds. Printed as a Markdown table.
 
-    python -m experiments.pruning_cost --db results/quick/nowall.db results/pruning/nowall.db
+    python -m experiments.pruning_cost --db results/quick-v2/nowall.db results/pruning/nowall.db
 
 A study's wall time is the time any of its trials ran (so not the hours it was stopped between reruns); the
 row "together" gives the DB's studies' CPU seconds summed and the time any of their trials ran.

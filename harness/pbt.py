@@ -3,7 +3,7 @@ over fixed counts and TPE over xi, on Ray Tune's PopulationBasedTraining (the op
 `pip install '.[pbt]'`), with the trainer as the members' checkpointable trainable.
 
 Budget: `population` members, each trained for a TPE trial's epochs, so P x epochs member-epochs; the
-default P is the TPE study's trial budget (40 x 15 epochs at quick), the same number of epochs trained
+default P is the TPE study's trial budget (40 x 50 epochs at quick), the same number of epochs trained
 as one TPE study, and each member's final model has had as many epochs as any trial's. (Exploit copies a
 model, not training: a member's lineage is always `epochs` long.) Every member starts from the same
 pretrained VAE (the plan's vae_seed, through the storage's pretrain cache), as a TPE search's trials do.

@@ -90,15 +90,14 @@ class StudyPlan:
 
         median: rl-baselines3-zoo's settings for its default pruner. No trial is pruned before 10 are COMPLETE
         (TPE's random start-up trials, so the median is the search space's, not of TPE's own picks), nor before
-        a third of the epochs (epoch 5 of quick's 15): the first epochs say little of where a run ends, which
+        a third of the epochs (epoch 16 of quick's 50): the first epochs say little of where a run ends, which
         the objective (the mean of the last 3 epochs) measures. After that a trial stops once its best epoch so
         far is worse than the median of the COMPLETE trials' distances at the same epoch; the best epoch, not
         the last, as one epoch's distance (5 eval episodes at quick) is noisy.
 
-        hyperband: resources are epochs, max_resource the plan's epochs, min_resource a fifth of them (3 of
-        quick's 15, as many epochs as the objective averages), reduction factor 3 (Optuna's default). At quick
-        that is two brackets: one compares trials at epochs 3 and 9, the other at epoch 9 only, each keeping
-        the best third."""
+        hyperband: resources are epochs, max_resource the plan's epochs, min_resource a fifth of them (10 of
+        quick's 50), reduction factor 3 (Optuna's default). At quick that is two brackets: one compares trials at
+        epochs 10 and 30, the other at epoch 30 only, each keeping the best third."""
         if self.pruner == "median":
             return optuna.pruners.MedianPruner(n_startup_trials=10, n_warmup_steps=self.epochs // 3)
         if self.pruner == "hyperband":

@@ -197,9 +197,9 @@ def _plan_runs(target: StorageTarget, storage, name: str, plan: StudyPlan, runs:
                 study.enqueue_trial(run["params"], user_attrs=attrs)
             elif (_planned_params(trial), trial.user_attrs.get("schedule")) != (run["params"], run["schedule"]):
                 ran = _described(_planned_params(trial), trial.user_attrs.get("schedule"))
-                raise ValueError(f"study {name} already ran {run['method']} with {ran}, but it is now "
-                                 f"{_described(run['params'], run['schedule'])}; use another --db to confirm "
-                                 f"the new values")
+                raise ValueError(f"study {name} already ran {run['method']} with {ran}, but it would now run "
+                                 f"{_described(run['params'], run['schedule'])}; use another --db for the new "
+                                 f"values")
         budget = len(set(present) | {key(run) for run in runs})
         if stored is not None and stored.budget < budget:  # --seeds, --methods or --reevaluate adds runs
             study.set_user_attr(PLAN_ATTR, dataclasses.replace(stored, budget=budget).to_attr())

@@ -1,7 +1,7 @@
 """The paper's rule (Algorithm 1, line 2): N_e, N_b and N_theta from the previous epoch's -beta-ELBO.
 
 As the reference code computes it (rlkit_autotune's batch_rl_algorithm.py and obs_dict_replay_buffer.py),
-with s the profile's count scale (paper 1, quick 0.1) so that one xi means the same at every profile:
+with s the profile's count scale (paper 1, quick 0.05) so that one xi means the same at every profile:
 
     N_theta(i) = clip(int(xi * L(i-1) * s), lo, hi)
     N_e(i)     = clip(1 + int(xi * L(i-1) * s), lo, hi)

@@ -217,22 +217,25 @@ def _scaled_counts(scale: float) -> dict:
     return {"count_scale": scale, **{name: round(getattr(paper, name) * scale) for name in names}}
 
 
-# A profile changes sizes and counts only. `quick` scales every count of the paper by 1/10 (their bounds,
-# warm-up and the VAE's fine-tuning batches too, and through count_scale the auto-tuned counts) and shrinks the
-# networks and batches, so that a run costs a few core-minutes; its VAE pretrains long enough that L stays within
-# 2x of the paper profile's, so that the clips do not decide the rule (SPEC 6; the measurements and the settings
-# tried: docs/method.md#profiles). `smoke` is a few seconds, for tests: its counts are the smallest that exercise
-# every path, so only N_e's default follows its count_scale exactly.
+# A profile changes sizes and counts only. `quick` keeps every share of the paper's data budget: its 50 epochs
+# (the curricula's 150 and 300) are the paper's, and one scale s = 0.05 multiplies every count, their bounds,
+# the warm-up and the VAE's fine-tuning batches (and through count_scale the auto-tuned counts), so that warm-up
+# against exploration, buffer against data and updates per transition are the paper's and xi means what it
+# means there. Its networks and SAC batch are smaller, and its VAE pretrains long enough that L stays within 2x
+# of the paper profile's, so that the clips do not decide the rule (SPEC 6). `quick-v2` is the earlier quick
+# (s = 0.1 at 15 epochs: its random warm-up was most of the buffer, so N_e hardly mattered), kept so that its
+# results can be rerun and compared (docs/method.md#profiles). `smoke` is a few seconds, for tests: its counts
+# are the smallest that exercise every path, so only N_e's default follows its count_scale exactly.
+_QUICK_SIZES = dict(
+    eval_episodes=5,
+    vae_pretrain_images=3_000, vae_pretrain_epochs=100,
+    elbo_batches=10,
+    hidden_sizes=(128, 128), batch_size=256,
+)
 PROFILES: dict[str, dict] = {
     "paper": {},
-    "quick": dict(
-        _scaled_counts(0.1),
-        epochs=15, curriculum_scale=0.3,
-        eval_episodes=5,
-        vae_pretrain_images=3_000, vae_pretrain_epochs=100,
-        elbo_batches=10,
-        hidden_sizes=(128, 128), batch_size=256,
-    ),
+    "quick": dict(_scaled_counts(0.05), **_QUICK_SIZES),
+    "quick-v2": dict(_scaled_counts(0.1), epochs=15, curriculum_scale=0.3, **_QUICK_SIZES),
     "smoke": dict(
         epochs=3, curriculum_scale=0.06, count_scale=50 / 3000,
         n_e=50, n_b=2_000, n_theta=50,
@@ -245,7 +248,7 @@ PROFILES: dict[str, dict] = {
     ),
 }
 
-REGIME_PROFILES = frozenset({"paper", "quick"})
+REGIME_PROFILES = frozenset({"paper", "quick", "quick-v2"})
 """the profiles whose L must be the paper's (SPEC 6), so that the clips never decide a search over xi at them;
 smoke's L is what two passes over 90 images leave, and its studies take seconds"""
 

@@ -57,13 +57,16 @@ class TrialCost:
 
 
 TRIAL_COSTS = {"smoke": TrialCost(epoch_s=1.0, e1_s=5.0),
-               "quick": TrialCost(epoch_s=17.0, e1_s=70.0)}
-"""Means measured on the project's shared 2-core Xeon (2026-12). quick: the quick plan's first three whole
+               "quick": TrialCost(epoch_s=4.5, e1_s=70.0),
+               "quick-v2": TrialCost(epoch_s=17.0, e1_s=70.0)}
+"""Means measured on the project's 2-core machines (2026-12). quick-v2: the quick-v2 plan's first three whole
 runs (its regime step, autotune at the paper's xi on nowall, multiwall, push: 225-292 CPU-s for 15 epochs,
 each pretraining its own VAE; a TPE search's trials share one, so theirs comes out high until they are
-stored), and 39 E1 runs of results/quick-v1 (E1 does not depend on the trainer's profile). smoke: a smoke
-plan's 15 trials and 10 E1 runs. Workers' start-up (seconds a step) is not counted. The paper profile has
-none measured: its ETA waits for its first stored trial. Remeasure when a profile's sizes or counts change."""
+stored), and 39 E1 runs of results/quick-v1 (E1 does not depend on the trainer's profile). quick: `make bench`'s
+trial (150 CPU-s for 50 epochs from the pretrained-VAE cache, under load) and its pretraining, spread over the
+epochs. smoke: a smoke plan's 15 trials and 10 E1 runs. Workers' start-up (seconds a step) is not counted. The
+paper profile has none measured: its ETA waits for its first stored trial. Remeasure when a profile's sizes or
+counts change."""
 
 
 @dataclass(frozen=True)

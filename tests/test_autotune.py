@@ -13,7 +13,7 @@ def test_rule_values():
 
 
 def test_count_scale_makes_one_xi_mean_the_same_at_every_profile():
-    """At quick (s = 0.1) the paper's xi gives a tenth of the paper's counts from the same L."""
+    """At a count scale of 0.1 (quick-v2) the paper's xi gives a tenth of the paper's counts from the same L."""
     paper = autotune_counts(1500.0, 0.608, 50, (100, 6000), (100, 300_000))
     quick = autotune_counts(1500.0, 0.608, 50, (10, 600), (10, 30_000), count_scale=0.1)
     assert (paper.n_e, paper.n_theta, paper.n_b) == (913, 912, 45_600)
@@ -27,7 +27,7 @@ def test_lower_clip_leaves_n_b_below_l_times_n_e_as_the_reference():
 
 def test_quick_profile_scales_every_count_of_the_paper_by_its_count_scale():
     paper, quick = make_config("paper"), make_config("quick")
-    assert quick.count_scale == 0.1
+    assert quick.count_scale == 0.05 and quick.epochs == paper.epochs
     for name in ("n_e", "n_b", "n_theta", "n_min", "n_max", "n_b_min", "n_b_max", "warmup_steps", "vae_batches"):
         assert getattr(quick, name) == round(getattr(paper, name) * quick.count_scale), name
 
@@ -49,7 +49,7 @@ def test_defaults_before_first_measurement_and_fixed_mode():
     assert epoch_counts(config, 0, None) == EpochCounts(n_e=3000, n_b=300_000, n_theta=3000)
     assert epoch_counts(config, 1, 2000.0) == EpochCounts(n_e=1001, n_b=50_000, n_theta=1000)
     quick = make_config("quick", mode="autotune", xi=0.5)
-    assert epoch_counts(quick, 1, 2000.0) == EpochCounts(n_e=101, n_b=5000, n_theta=100)
+    assert epoch_counts(quick, 1, 2000.0) == EpochCounts(n_e=51, n_b=2500, n_theta=50)
     fixed = make_config("paper", mode="fixed", n_e=123, n_b=4567, n_theta=89)
     assert epoch_counts(fixed, 1, 2000.0) == EpochCounts(n_e=123, n_b=4567, n_theta=89)
 

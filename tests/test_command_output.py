@@ -132,7 +132,7 @@ def test_a_dry_run_of_a_fresh_folder_gives_an_eta_from_the_profiles_measured_cos
     line = reproduce.status_line(0, steps, [reproduce.progress(s, "quick") for s in steps], "quick", workers=4)
     assert line.endswith(f"plan 0/{sum(s.trials for s in steps)} trials, ETA {expected}"), line
     e2 = next(step for step in steps if step.name.startswith("E2 nowall"))
-    assert e2.trial_cpu_s == reproduce.TRIAL_COSTS["quick"].epoch_s * 15  # quick's 15 epochs
+    assert e2.trial_cpu_s == reproduce.TRIAL_COSTS["quick"].epoch_s * make_config("quick").epochs
     paper = reproduce.plan("paper", tmp_path, workers=4)
     states = [reproduce.progress(s, "paper") for s in paper]
     assert reproduce.status_line(0, paper, states, "paper", 4).endswith("ETA unknown (no measured cost of a paper trial)")

@@ -1,4 +1,6 @@
 """results/quick/, as committed: `make report` on a fresh clone redraws it from the committed DBs alone.
+(results/quick-v2 and results/quick-v1 are kept as their reports were written: their runs are at earlier quick
+profiles, whose scales today's profile no longer holds.)
 
 REPORT.md carries every number the figures and tables show, so the text it is rewritten with must be
 the committed one, less the line that dates it; the figures must be the same files. (The figures' bytes
@@ -13,9 +15,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = Path("results/quick")
-BEFORE = Path("results/quick-v1")
+BEFORE = Path("results/quick-v2")
 """the reproduction before quick's profile changed, whose claims the report sets beside today's (`make reproduce
-PROFILE=quick BEFORE='results/quick-v1/*.db'`)"""
+PROFILE=quick BEFORE='results/quick-v2/*.db'`)"""
 
 
 def _undated(report: Path) -> list[str]:

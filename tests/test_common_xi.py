@@ -94,7 +94,7 @@ def test_the_confirmation_gains_the_common_xi_runs_also_where_it_ran_before(sear
     assert [(t.user_attrs["method"], t.user_attrs["mode"], t.user_attrs["seed"], t.state) for t in added] == \
         [(COMMON_XI, "autotune", seed, TrialState.WAITING) for seed in (1000, 1001)]
     assert all(t.system_attrs["fixed_params"] == {"xi": xi} for t in added)
-    with pytest.raises(ValueError, match=f"already ran common-xi with {{'xi': {xi}}}, but it is now {{'xi': 1.5}}"):
+    with pytest.raises(ValueError, match=f"already ran common-xi with {{'xi': {xi}}}, but it would now run {{'xi': 1.5}}"):
         prepare_confirm(target, load("nowall"), PROFILE, 2, 30, common_xi=1.5)
     # a curriculum compares it with the paper's given xi
     curriculum = prepare_confirm(target, load("nav-curriculum"), PROFILE, 1, 30, common_xi=xi)

@@ -725,14 +725,15 @@ def test_the_pruners_settings_at_quick():
     definition = load("nowall")
     median, hyperband = (StudyPlan.create(definition, "tpe", "autotune", "quick", 40, 30, pruner=p).optuna_pruner()
                          for p in ("median", "hyperband"))
+    epochs = make_config("quick").epochs
     study = optuna.create_study(pruner=median)
-    assert [_first_pruned_epoch(study, 0.0, 15) for _ in range(10)] == [None] * 10
-    # 10 COMPLETE trials, then a third of quick's 15 epochs: a worse trial is pruned at epoch 5, not before.
-    assert _first_pruned_epoch(study, 1.0, 15) == 5
+    assert [_first_pruned_epoch(study, 0.0, epochs) for _ in range(10)] == [None] * 10
+    # 10 COMPLETE trials, then a third of quick's 50 epochs: a worse trial is pruned at epoch 16, not before.
+    assert _first_pruned_epoch(study, 1.0, epochs) == 16
     study = optuna.create_study(study_name="hyperband", pruner=hyperband)
-    assert {_first_pruned_epoch(study, 0.0, 15) for _ in range(10)} == {None}
-    # Its two brackets' first rungs: epoch 3 (a fifth of the epochs) and epoch 9.
-    assert {_first_pruned_epoch(study, 1.0, 15) for _ in range(10)} == {3, 9}
+    assert {_first_pruned_epoch(study, 0.0, epochs) for _ in range(10)} == {None}
+    # Its two brackets' first rungs: epoch 10 (a fifth of the epochs) and epoch 30.
+    assert {_first_pruned_epoch(study, 1.0, epochs) for _ in range(10)} == {10, 30}
 
 
 def test_a_trial_that_raises_is_failed_with_its_reason_and_the_worker_goes_on(tmp_path, monkeypatch):

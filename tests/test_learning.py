@@ -1,18 +1,16 @@
 """It learns: on nowall, SAC reaches its goals far better than a uniform random policy, and better than a
 policy that ignores the goal and drives to the arena's centre.
 
-One run, in autotune mode at a xi whose counts (N_e = N_theta 526 -> 318 at seed 0) bracket the fixed
-mode's 300: the two modes train the same SAC, VAE and relabelling and differ only in where the counts come
-from, which tests/test_trainer.py and tests/test_harness.py check exactly for both, so a second run in fixed
-mode (~107 CPU-s) would guard nothing more.
+One run at quick's own settings (its VAE, counts, networks and 50 epochs), with 20 eval episodes an epoch
+instead of 5 so that the last 3 epochs' mean is over 60 goals, in autotune mode at xi 2.5, whose counts (N_e
+150 -> ~100 at seed 0 as L falls from ~1,100 to ~800) lie inside the clips (5, 300) and near the fixed mode's
+150. The two modes train the same SAC, VAE and relabelling and differ only in where the counts come from,
+which tests/test_trainer.py and tests/test_harness.py check exactly for both, so a second run in fixed mode
+would guard nothing more. At the paper's 0.608 nowall gets ~30 updates an epoch, too few for quick's smaller
+networks and batch to learn in 50 epochs (docs/method.md#profiles).
 
-The run is quick's SAC and counts for 12 of its 15 epochs, with a lighter VAE (`LIGHT_VAE`): this guards
-the learning, not L's faithfulness to the paper. At quick's own VAE (4,300 pretraining steps, 100 fine-tuning
-batches an epoch) a run costs twice the CPU, and nowall's final distance came out worse, not better (seeds 0
-and 1, 20 eval episodes, mean of the last 3 of 15 epochs: fixed 1.93 and 2.46, autotune 2.25 and 2.66; at the
-light VAE 1.44 and 1.30, 1.75 and 1.53), so the margin over the bar (2.31) would be too thin for one seed.
-After 12 epochs at the light VAE, seeds 0-2 stood at fixed 1.76, 1.44, 1.35 and (seeds 1, 2) autotune
-1.42, 1.12; after 10, at up to 1.87."""
+Measured (seed 0, VAE seed 0, mean final goal distance over the last 3 of 50 epochs): autotune at xi 2.5
+1.88; the default fixed counts 1.92; a random policy 4.15, so the bar (half of it) is 2.07."""
 
 import numpy as np
 import pytest
@@ -23,11 +21,9 @@ from rig.trainer import train
 
 pytestmark = pytest.mark.slow
 
-LIGHT_VAE = dict(vae_pretrain_epochs=25, vae_batches=30)
-"""1,055 pretraining steps on quick's 3,000 goal images, 30 fine-tuning batches an epoch"""
-XI = 2.0
-"""at the light VAE's L (~2,600 after epoch 0, falling to ~1,500) N_e = xi * L * s runs 526 -> 318, inside
-the clips, near the fixed mode's 300; the paper's 0.608 gives too few updates to learn in 15 epochs"""
+XI = 2.5
+"""at quick's L (~1,100 after pretraining on nowall, falling to ~800) N_e = xi * L * s runs 150 -> ~100, inside
+the clips, near the fixed mode's 150"""
 EVAL_EPISODES = 20
 """eval episodes an epoch (quick: 5): the last 3 epochs' mean is then over 60 goals, so one seed tells learning
 from luck"""
@@ -53,13 +49,8 @@ def baseline_distance(policy, episodes=50, seed=0):
     return float(np.mean(finals))
 
 
-EPOCHS = 12
-"""where the last 3 epochs' mean is well past the bar (docstring above); quick runs 15"""
-
-
 def quick(**values):
-    return make_config("quick", env="nowall", vae_seed=0, threads=1, epochs=EPOCHS, eval_episodes=EVAL_EPISODES,
-                       **LIGHT_VAE, **values)
+    return make_config("quick", env="nowall", vae_seed=0, threads=1, eval_episodes=EVAL_EPISODES, **values)
 
 
 @pytest.fixture(scope="module")

@@ -59,7 +59,7 @@ from rig.trainer import train
 from studies import load
 
 PROFILE = "smoke"
-COMMITTED = Path(__file__).resolve().parents[1] / "results" / "quick"
+COMMITTED = Path(__file__).resolve().parents[1] / "results" / "quick-v2"
 """the committed reproduction's DBs"""
 SEEDS = 2
 METHODS = ["optuna-best-xi", "optuna-best-fixed", *(b.name for b in LIMITED_BASELINES)]
@@ -270,9 +270,9 @@ def test_goal_strips_are_the_stored_strips_of_each_methods_lowest_seed(dbs, cata
         gather_goal_strips(catalog, PROFILE, "robot-curriculum")
 
 
-@pytest.mark.skipif(not (COMMITTED / "nowall.db").exists(), reason="no committed results/quick")
+@pytest.mark.skipif(not (COMMITTED / "nowall.db").exists(), reason="no committed results/quick-v2")
 def test_runs_that_stored_no_goal_strips_leave_a_note_of_what_is_missing():
-    """results/quick's DBs predate the strips: the report says so, and which command stores them."""
+    """results/quick-v2's DBs predate the strips: the report says so, and which command stores them."""
     with pytest.raises(MissingData, match=r"missing: goal strips in `nowall-confirm-quick` .*rig-autotune confirm"):
         gather_goal_strips(open_catalog([str(COMMITTED / "nowall.db")]), "quick", "nowall")
 
