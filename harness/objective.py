@@ -176,7 +176,7 @@ class Recorder:
                                 goal_positions=np.stack(self.goal_positions))
             self.trial.set_user_attr("trajectories_artifact", upload(TRAJECTORIES, buffer.getvalue()))
             if self.rollouts:  # JSON's keys are strings; harness.records reads them back as epochs
-                self.trial.set_user_attr("video_artifacts", {str(epoch): upload(video_name(epoch), r.video())
+                self.trial.set_user_attr("video_artifacts", {str(epoch): upload(video_name(epoch), r.video)
                                                              for epoch, r in self.rollouts.items()})
                 self.trial.set_user_attr("goal_strip_artifacts", {str(epoch): upload(strip_name(epoch), png(r.strip()))
                                                                   for epoch, r in self.rollouts.items()})

@@ -110,7 +110,7 @@ class RunWriter:
         np.savez_compressed(tmp, positions=np.stack(self._positions), goal_positions=np.stack(self._goals))
         os.replace(tmp, self.out / TRAJECTORIES)
         if stats.rollouts is not None:
-            (self.out / video_name(stats.epoch)).write_bytes(stats.rollouts.video())
+            (self.out / video_name(stats.epoch)).write_bytes(stats.rollouts.video)
             (self.out / strip_name(stats.epoch)).write_bytes(png(stats.rollouts.strip()))
         self.board(stats)
 

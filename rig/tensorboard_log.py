@@ -56,7 +56,7 @@ class TensorBoardLog:
             # An animated image, as SummaryWriter.add_video writes one (its GIF needs moviepy): the image plugin
             # shows the encoded bytes as they are.
             height, width, _ = stats.rollouts.frame_shape
-            video = Summary.Image(height=height, width=width, colorspace=3, encoded_image_string=stats.rollouts.video())
+            video = Summary.Image(height=height, width=width, colorspace=3, encoded_image_string=stats.rollouts.video)
             self.writer.file_writer.add_summary(Summary(value=[Summary.Value(tag=VIDEO_TAG, image=video)]),
                                                 stats.epoch)
         self.writer.flush()

@@ -3,7 +3,7 @@
 a PNG of each episode's final observation above its goal image.
 
 Pillow encodes both (it comes with matplotlib). WebP, not GIF: a GIF of one 50-step episode at 48 px is ~120 KB
-(the reconstruction's shades defeat its 256-colour LZW), a lossy WebP ~20 KB, and a study leaves one per trial in
+(the reconstruction's shades defeat its 256-colour LZW), a WebP 6-30 KB, and a study leaves one per trial in
 the committed results; optuna-dashboard and TensorBoard show either in an image tag, and MP4 neither. Frames keep
 their 48 px: the viewers scale them.
 """
@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import io
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from PIL import Image
@@ -20,7 +21,7 @@ FPS = 10
 """frames per second of a video: a 50-step episode plays in 5 s"""
 FRAME_MS = 1000 // FPS
 QUALITY = 70
-"""WebP's lossy quality: the point and the arm stay sharp at 48 px"""
+"""WebP's lossy quality, for the frames it encodes lossy: the point and the arm stay sharp at 48 px"""
 GAP = 2
 """pixels between the panels of a frame and between a strip's images"""
 GAP_GREY = 128
@@ -53,12 +54,14 @@ class Rollouts:
         """(height, width, 3) of a video's frame"""
         return _side_by_side(self.frames[0, 0]).shape
 
+    @cached_property
     def video(self) -> bytes:
-        """The frames as an animated WebP, looping, the episodes one after another."""
+        """The frames as an animated WebP, looping, the episodes one after another: encoded once for the run
+        folder, TensorBoard and the trial's artifacts."""
         frames = [Image.fromarray(_side_by_side(step)) for episode in self.frames for step in episode]
         out = io.BytesIO()
         frames[0].save(out, format="WEBP", save_all=True, append_images=frames[1:], duration=FRAME_MS, loop=0,
-                       quality=QUALITY)
+                       quality=QUALITY, method=6, allow_mixed=True)
         return out.getvalue()
 
     def strip(self) -> np.ndarray:

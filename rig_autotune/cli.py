@@ -593,7 +593,7 @@ def _enjoy(args) -> None:
     print(f"mean: image distance {evaluation.image_distance.mean():.4g}, goal distance "
           f"{evaluation.goal_distance.mean():.4g}, success {evaluation.success.mean():.0%}")
     try:
-        out.write_bytes(evaluation.rollouts.video())
+        out.write_bytes(evaluation.rollouts.video)
     except OSError as error:
         fail(f"cannot write --out {str(out)!r}: {error.strerror or error}")
     print(f"wrote {out}", file=sys.stderr)
