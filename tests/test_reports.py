@@ -25,7 +25,7 @@ from statsmodels.stats.multitest import multipletests
 from experiments import elbo_diversity as e1
 from experiments import pruning_cost
 from harness import pbt
-from harness.definition import LIMITED_BASELINES, PAPER_COUNTS, Counts, scaled_counts
+from harness.definition import LIMITED_BASELINES, PAPER_COUNTS, Counts, scaled_counts, sensitivity_methods
 from harness.plan import PLAN_ATTR, StudyPlan
 from harness.prepare import prepare_confirm, prepare_sensitivity, prepare_tpe
 from harness.records import open_catalog
@@ -268,6 +268,16 @@ def test_goal_strips_are_the_stored_strips_of_each_methods_lowest_seed(dbs, cata
            ["given-xi", "given-fixed"]
     with pytest.raises(MissingData, match="robot-curriculum-confirm-smoke"):
         gather_goal_strips(catalog, PROFILE, "robot-curriculum")
+
+
+def test_an_env_without_a_confirmation_study_shows_its_sensitivity_studys_strips(dbs, tmp_path):
+    db = tmp_path / "nowall.db"
+    shutil.copy(dbs["nowall"], db)
+    shutil.copytree(f"{dbs['nowall']}-artifacts", f"{db}-artifacts")
+    optuna.delete_study(study_name="nowall-confirm-smoke", storage=f"sqlite:///{db}")
+    data = gather_goal_strips(open_catalog([str(db)]), PROFILE, "nowall")
+    assert data.kind == "sensitivity" and data.source.studies == ((str(db), "nowall-sensitivity-smoke"),)
+    assert {s.method for s in data.strips} == {m.name for m in sensitivity_methods(load("nowall"))}
 
 
 @pytest.mark.skipif(not (COMMITTED / "nowall.db").exists(), reason="no committed results/quick-v2")

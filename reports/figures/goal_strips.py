@@ -1,5 +1,7 @@
 """What a distance looks like (beyond the paper): per env, each confirmation method's final observations above their
-goal images at its last epoch, the goal strip its run stored (rig.video), each episode's image distance under it."""
+goal images at its last epoch, the goal strip its run stored (rig.video), each episode's image distance under it. An
+env with no confirmation study yet shows its sensitivity study's (E5) methods: the paper's counts and each limited
+baseline."""
 
 from __future__ import annotations
 
@@ -39,28 +41,39 @@ class Strip:
 @dataclass(frozen=True)
 class GoalStrips:
     env: str
+    kind: str
+    """the study's kind (KINDS)"""
     strips: tuple[Strip, ...]
     """one per method, in the paper's legend order"""
     source: Source
 
 
-def confirm_envs(catalog: Catalog, profile: str) -> tuple[str, ...]:
-    """The envs with a confirmation study at `profile`: the static ones, then the curricula."""
-    return (*catalog.harness_studies(profile, "confirm", False), *catalog.harness_studies(profile, "confirm", True))
+KINDS = ("confirm", "sensitivity")
+"""the studies whose runs a strip is drawn from, the first an env has"""
+SENSITIVITY_NOTE = " The env has no confirmation study yet: these are its sensitivity study's (E5) methods."
+
+
+def _studies(catalog: Catalog, profile: str) -> dict:
+    """Per env (the static ones, then the curricula), (kind, study) of its first study of KINDS at `profile`."""
+    found = {}
+    for curricula in (False, True):
+        for kind in KINDS:
+            for env, refs in catalog.harness_studies(profile, kind, curricula).items():
+                found.setdefault(env, (kind, refs[0]))
+    return found
 
 
 def gather_goal_strips(catalog: Catalog, profile: str, env: str) -> GoalStrips:
-    """From each method's lowest-seed COMPLETE run that stored a goal strip of its last epoch."""
-    refs = {**catalog.harness_studies(profile, "confirm", False),
-            **catalog.harness_studies(profile, "confirm", True)}.get(env)
-    if not refs:
+    """From each method's lowest-seed COMPLETE run that stored a goal strip of its last epoch, in env's
+    confirmation study, else its sensitivity study."""
+    kind, ref = _studies(catalog, profile).get(env, (None, None))
+    if ref is None:
         raise MissingData(f"no confirmation study `{env}-confirm-{profile}` in the DBs; run "
                           f"`rig-autotune confirm --env {env} --profile {profile}`")
-    ref = refs[0]
     runs = tuple(r for r in ref.complete if r.series.get("epoch") and r.series["epoch"][-1] in r.goal_strips)
     if not runs:
         raise MissingData(f"missing: goal strips in `{ref.name}` (its runs predate them, or recorded none of their "
-                          f"last epoch); a confirmation study run now stores them: `rig-autotune confirm --env {env} "
+                          f"last epoch); a study run now stores them: `rig-autotune confirm --env {env} "
                           f"--profile {profile}` into a new --db")
     strips, notes = [], []
     for method, group in by_method(runs).items():
@@ -75,7 +88,7 @@ def gather_goal_strips(catalog: Catalog, profile: str, env: str) -> GoalStrips:
         strips.append(Strip(method, run.seed, epoch, pixels, tuple(map(image_distance, finals, goals))))
     if not strips:
         raise MissingData("; ".join(notes))
-    return GoalStrips(env, tuple(strips), source(profile, [ref], notes))
+    return GoalStrips(env, kind, tuple(strips), source(profile, [ref], notes))
 
 
 def draw_goal_strips(data: GoalStrips) -> Figure:
@@ -99,7 +112,7 @@ def draw_goal_strips(data: GoalStrips) -> Figure:
 
 
 def section(catalog: Catalog, profile: str, out: Path) -> list[Section]:
-    envs = confirm_envs(catalog, profile)
+    envs = tuple(_studies(catalog, profile))
     if not envs:
         return [missing(TITLE.format(env="the confirmation studies"), REPRODUCES, MissingData(
             f"no confirmation study (`<env>-confirm-{profile}`) in the DBs; run "
@@ -116,5 +129,5 @@ def _write(data: GoalStrips, out: Path) -> list[Section]:
     text = (f"Reproduces {REPRODUCES}. Each method's run at its last epoch: every evaluation episode's final "
             f"observation above its goal image, and under them the episode's image distance ({DISTANCE_UNITS}); the "
             f"run's recorded distance is their mean. Runs of one seed see the same goals, so the methods' columns "
-            f"compare episode by episode.\n\n{provenance(data.source, runs)}\n\n{image(files, title)}")
+            f"compare episode by episode.{SENSITIVITY_NOTE if data.kind == 'sensitivity' else ''}\n\n{provenance(data.source, runs)}\n\n{image(files, title)}")
     return [Section(title, text, files)]
