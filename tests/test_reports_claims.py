@@ -32,7 +32,8 @@ from rig.envs import CURRICULA
 from studies import load
 from studyrun import add_sensitivity_study
 
-PROFILE = "quick"
+PROFILE = "quick-v2"
+"""the synthetic numbers are set against its config (n_min 10, n_max 600, 15 epochs)"""
 SEEDS = tuple(range(1000, 1010))
 EPOCHS = 6
 CONFIG = dataclasses.asdict(make_config(PROFILE))  # n_min 10, n_max 600
@@ -158,8 +159,8 @@ def _elbo(storage: str, scenario: str) -> None:
 
 
 def _regime(storage: str) -> None:
-    """experiments.elbo_regime's studies: push at the paper profile (2 of 50 epochs stored) and at quick (a
-    shorter run and a longer one, 3 of 15 epochs); nowall at quick only."""
+    """experiments.elbo_regime's studies: push at the paper profile (2 of 50 epochs stored) and at quick-v2 (a
+    shorter run and a longer one, 3 of 15 epochs); nowall at quick-v2 only."""
     def run(study, env, planned, pretrain, neg_elbo, n_e):
         _add(study, pretrain, {"env": env, "xi": 1.142, "seed": 0, "config": CONFIG, "planned_epochs": planned,
                                "pretrain": {"neg_elbo": pretrain, "kl": 10.0, "sse": pretrain - 10},
@@ -231,7 +232,7 @@ def test_each_rule_reports_its_test(claims):
     assert "paired difference +0.00 (SE 0.02), n=10, margin ± 1.00 (10% of best fixed's mean, about the seeds' own " \
            "spread), equivalent from ± 0.03; E5's smallest effect limited-exploration +3.00, above the margin: " \
            "TOST p < 0.001, t test p 1.00" in claims["C3"].evidence[0]
-    # C4 in paper units (quick's counts x 10): 500 steps against 1,000, N_b the capacity (2 x the steps) against 2,000
+    # C4 in paper units (quick-v2's counts x 10): 500 steps against 1,000, N_b the capacity (2 x the steps) against 2,000
     assert claims["C4"].evidence[0].startswith("push (n=10/10): ✓ env steps 5,000 vs 10,000 (0.50×, p < 0.001)")
     assert "✓ N_b (buffer capacity, mean over epochs) 10,000 vs 20,000 (0.50×" in claims["C4"].evidence[0]
     assert "paper units" in claims["C4"].units and "profile's env steps" in claims["C6"].units
@@ -251,7 +252,7 @@ def test_each_rule_reports_its_test(claims):
 def test_a_failed_run_without_a_complete_retry_is_missing_and_a_retried_one_is_not(claims):
     claims = claims["holds"]
     missing = claims["C3"].missing
-    assert "`push-confirm-quick`: 50 of 51 planned runs complete, without a COMPLETE retry: limited-buffer seed " \
+    assert "`push-confirm-quick-v2`: 50 of 51 planned runs complete, without a COMPLETE retry: limited-buffer seed " \
            "1010 failed with an error (not rerun)" in missing
     assert f"seed {SEEDS[0]}" not in missing and missing == claims["C4"].missing == claims["C5"].missing
     assert "no confirmation runs of multipush, nowall, multiwall" in missing
@@ -306,7 +307,7 @@ def test_c3_refuses_an_equivalence_that_a_limited_baseline_would_also_pass(tmp_p
     # no E5 study: not equivalent either, and the command that makes it is what is missing
     none = _c3(tmp_path, None)
     assert none.verdict == INCONCLUSIVE and "no E5 study: TOST p < 0.001 (not counted)" in none.evidence[0]
-    assert "no E5 effects to hold the margin against: `rig-autotune sensitivity --env push --profile quick`" \
+    assert "no E5 effects to hold the margin against: `rig-autotune sensitivity --env push --profile quick-v2`" \
         in none.missing and "rig-autotune sensitivity" not in far.missing
 
 
@@ -326,7 +327,7 @@ def test_the_regime_table_counts_the_epochs_at_a_bound_after_the_first(dbs):
     assert list(rows) == [("push", "optuna-best-xi"), ("nav-curriculum", "given-xi")]  # the auto-tuned methods only
     push = rows["push", "optuna-best-xi"]
     assert (push.runs, push.bounds) == (10, Bounds(floor=0, cap=50, epochs=50))  # 10 runs x 5 tuned epochs
-    assert push.bounds.share == 1.0 and push.study == "push-confirm-quick"
+    assert push.bounds.share == 1.0 and push.study == "push-confirm-quick-v2"
     assert push.pretrain.mean == pytest.approx(1004.5) and push.pretrain.values == tuple(1000.0 + i for i in range(10))
     assert push.paper_pretrain == 4000.0  # the paper profile's elbo-regime run of push
     assert rows["nav-curriculum", "given-xi"].paper_pretrain is None
@@ -339,10 +340,10 @@ def test_the_regime_comparison_interpolates_this_profiles_l_at_the_paper_runs_fr
     push, nowall = data.envs
     assert (push.env, nowall.env) == ("push", "nowall") and nowall.paper is None
     assert nowall.stages == (RegimeStage("after pretraining", 0.0, None, 9000.0),)
-    assert len(push.own.epochs) == 3  # the longer of push's two quick runs
+    assert len(push.own.epochs) == 3  # the longer of push's two quick-v2 runs
     assert [(s.name, s.fraction, s.paper) for s in push.stages] == [
         ("after pretraining", 0.0, 4000.0), ("paper epoch 0 (2%)", 0.02, 3000.0), ("paper epoch 1 (4%)", 0.04, 2500.0)]
-    # quick's points: 10,000 at 0, 7,000 at 1/15; at 0.02 that is 10,000 - 3,000 x 0.3
+    # quick-v2's points: 10,000 at 0, 7,000 at 1/15; at 0.02 that is 10,000 - 3,000 x 0.3
     assert [s.own for s in push.stages] == pytest.approx([10000.0, 9100.0, 8200.0])
     assert push.own.bounds == Bounds(floor=0, cap=1, epochs=2) and push.paper.bounds.share == 0.0
     assert push.own.l_at(0.5) is None  # past the 3 epochs of 15 it stored
@@ -352,18 +353,18 @@ def test_the_regime_comparison_interpolates_this_profiles_l_at_the_paper_runs_fr
 def test_report_md_has_the_regime_sections(dbs, tmp_path):
     build([str(dbs["refuted"])], PROFILE, tmp_path)
     report = (tmp_path / "REPORT.md").read_text()
-    assert "| push | Optuna + auto-tuning (best ξ) | `push-confirm-quick` | 10 | 50 | 0% | 100% | 100% (the bounds, " \
+    assert "| push | Optuna + auto-tuning (best ξ) | `push-confirm-quick-v2` | 10 | 50 | 0% | 100% | 100% (the bounds, " \
            "not the method) | 1,004 ± 3 | 4,000 |" in report
     assert "| push | paper epoch 0 (2%) | 3,000 | 9,100 | 3.03 |" in report
     assert "| nowall | after pretraining | – | 9,000 | – |" in report
-    assert "| push | quick | 1.142 | 0 | 3 / 15 | 50% | 1,500 | 1,400 | synthetic CPU |" in report
+    assert "| push | quick-v2 | 1.142 | 0 | 3 / 15 | 50% | 1,500 | 1,400 | synthetic CPU |" in report
     assert "**On push auto-tuning's N_e sat at a bound" in report
 
 
 def test_the_sensitivity_table_gives_each_baselines_paired_effect_and_its_ci(dbs, tmp_path):
     rows = gather_sensitivity(open_catalog([str(dbs["mixed"])]), PROFILE).rows
-    assert [(r.env, r.study, r.reference) for r in rows] == [("push", "push-sensitivity-quick", PAPER_COUNTS),
-                                                            ("nowall", "nowall-sensitivity-quick", PAPER_COUNTS)]
+    assert [(r.env, r.study, r.reference) for r in rows] == [("push", "push-sensitivity-quick-v2", PAPER_COUNTS),
+                                                            ("nowall", "nowall-sensitivity-quick-v2", PAPER_COUNTS)]
     push = rows[0]
     paper = load("push").paper.counts
     assert push.counts == {"N_e": paper.n_e, "N_b": paper.n_b, "N_theta": paper.n_theta}
@@ -378,7 +379,7 @@ def test_the_sensitivity_table_gives_each_baselines_paired_effect_and_its_ci(dbs
     report = (tmp_path / "REPORT.md").read_text()
     titles = re.findall(r"^## (.+)$", report, re.M)
     assert titles.index("Sensitivity of the objective to the counts (E5, beyond the paper)") == \
-        titles.index("The auto-tuner's regime: L at quick against the paper profile's (beyond the paper)") + 1
+        titles.index("The auto-tuner's regime: L at quick-v2 against the paper profile's (beyond the paper)") + 1
     assert "| env | reference (N_e, N_b, N_θ, paper units) | reference: image distance | limited baseline | baseline: " \
            "image distance | effect (baseline − reference) | 95% CI | p (Holm) | seeds | detected |" in report
     assert "| push | the paper's selected counts: 2,852, 154,375, 2,799 | 10.000 ± 0.673 | limited exploration | " \
