@@ -439,6 +439,15 @@ def test_an_earlier_reproductions_claims_stand_beside_these_with_what_changed_in
     now = gather_claims(catalog, PROFILE)
     change = gather_claims_change(open_catalog([str(before)]), catalog, PROFILE, now)
     assert change.changed == (("vae_batches", "7", "5"),)
+    # a rerun that has run E5 alone so far already says what changed
+    e5 = tmp_path / "e5.db"
+    with sqlite3.connect(dbs["nowall"]) as source, sqlite3.connect(e5) as copy:
+        source.backup(copy)
+    for mode in ("fixed", "autotune", "confirm"):
+        optuna.delete_study(study_name=f"nowall-{mode}-{PROFILE}", storage=f"sqlite:///{e5}")
+    alone = open_catalog([str(e5)])
+    assert gather_claims_change(open_catalog([str(before)]), alone, PROFILE,
+                                gather_claims(alone, PROFILE)).changed == (("vae_batches", "7", "5"),)
     assert [(b.id, n) for b, n in change.rows] == [(c.id, c) for c in now.claims]
     verdicts = {b.id: (b.verdict, n.verdict) for b, n in change.rows}
     assert verdicts["C1"][0] == verdicts["C6"][0] == NO_DATA  # nowall.db holds neither E1 nor a curriculum

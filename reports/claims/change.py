@@ -25,9 +25,10 @@ class ClaimsChange:
 
 
 def _configs(catalog: Catalog, profile: str) -> dict[str, dict]:
-    """A config per env: the first COMPLETE run's of its confirmation study, else of a TPE study."""
+    """A config per env: the first COMPLETE run's of its confirmation study, else of a TPE study, else of its
+    sensitivity study (E5 runs first in a rerun of the plan)."""
     found: dict[str, dict] = {}
-    for kind in ("confirm", "tpe"):
+    for kind in ("confirm", "tpe", "sensitivity"):
         for curricula in (False, True):
             for env, refs in catalog.harness_studies(profile, kind, curricula).items():
                 run = None if env in found else \
