@@ -474,6 +474,8 @@ class Evaluation:
     puck_distance: np.ndarray
     success: np.ndarray
     positions: np.ndarray
+    """(episodes, path_length + 1, d) float32: the stored trajectories need a plot's precision, and float32 cuts a
+    quick trial's trajectories file (50 epochs x 5 episodes x 51 steps) from ~115 KB in float64 to ~71 KB"""
     goal_positions: np.ndarray
     rollouts: Rollouts | None
     """the frames of the first `record` episodes and every episode's final images; None where none was recorded"""
@@ -509,8 +511,8 @@ def evaluate(env: gym.Env, vae: ConvVAE, sac: SAC, episodes: int, path_length: i
         metrics["puck_distance"].append(info.get("puck_distance", 0.0))
         metrics["success"].append(float(info["success"]))
         positions += [positions[-1]] * (path_length + 1 - len(positions))
-        metrics["positions"].append(np.stack(positions))
-        metrics["goal_positions"].append(np.asarray(info["goal_position"]))
+        metrics["positions"].append(np.stack(positions).astype(np.float32))
+        metrics["goal_positions"].append(np.asarray(info["goal_position"], dtype=np.float32))
         if episode < record:
             seen = np.stack(observations + [obs] * (path_length + 1 - len(observations)))
             frames.append(np.stack([seen, np.broadcast_to(goal_image, seen.shape), vae.reconstruct(seen)], axis=1))
