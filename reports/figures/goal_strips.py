@@ -126,8 +126,9 @@ def _write(data: GoalStrips, out: Path) -> list[Section]:
     files = save(draw_goal_strips(data), out, f"goals-{data.env}")
     runs = ["; ".join(f"{label(s.method)} (seed {s.seed})" for s in data.strips)
             + " (one run per method, its lowest seed)"]
+    note = SENSITIVITY_NOTE if data.kind == "sensitivity" else ""
     text = (f"Reproduces {REPRODUCES}. Each method's run at its last epoch: every evaluation episode's final "
             f"observation above its goal image, and under them the episode's image distance ({DISTANCE_UNITS}); the "
             f"run's recorded distance is their mean. Runs of one seed see the same goals, so the methods' columns "
-            f"compare episode by episode.{SENSITIVITY_NOTE if data.kind == 'sensitivity' else ''}\n\n{provenance(data.source, runs)}\n\n{image(files, title)}")
+            f"compare episode by episode.{note}\n\n{provenance(data.source, runs)}\n\n{image(files, title)}")
     return [Section(title, text, files)]
